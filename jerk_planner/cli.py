@@ -1,0 +1,163 @@
+# Copyright 2026 jerk_planner developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""``jerk-planner``: plan trajectories from problem files and reproduce the paper's cases."""
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+import sys
+
+import numpy as np
+
+from .core import paper_cases
+from .core.planner import plan as plan_problem
+from .core.problem import LIMIT_NAMES, ProblemError
+from .core.problem_file import load_problem
+from .report import table
+from .resources import config_path
+
+
+class CommandError(Exception):
+    """A command cannot go on; the message is printed as one line."""
+
+
+def _write_csv(plan, path):
+    samples = plan.samples()
+    names = plan.problem.joint_names
+    kinds = ('position', 'velocity', 'acceleration', 'jerk')
+    header = ['time'] + [f'{kind}_{name}' for kind in kinds for name in names]
+    data = np.column_stack([samples.times, samples.positions, samples.velocities,
+                            samples.accelerations, samples.jerks])
+    np.savetxt(path, data, delimiter=',', header=','.join(header), comments='', fmt='%.10g')
+
+
+def _print_plan(plan):
+    print(plan.message)
+    print(f'status {plan.status.value}, T = {plan.execution_time:.6g} s, '
+          f'objective {plan.objective:.6g}, {plan.iterations} iterations, '
+          f'{plan.solve_time_s * 1e3:.1f} ms')
+    print('intervals [s]: ' + ', '.join(f'{h:.6g}' for h in plan.intervals))
+    rows = []
+    for j, name in enumerate(plan.problem.joint_names):
+        rows.append([name] + [f'{plan.peaks.values[k, j]:.5g} ({plan.peaks.ratios[k, j]:.3f})'
+                              for k in range(3)] + list(np.round(plan.virtual_points[j], 6)))
+    print(table(['joint', 'max |v| (ratio)', 'max |a| (ratio)', 'max |j| (ratio)',
+                 'virtual 1', 'virtual 2'], rows))
+
+
+def _emit(plan, args, unit='unit'):
+    if args.csv:
+        _write_csv(plan, args.csv)
+    if args.plot:
+        from .plotting import plot_plan
+        plot_plan(plan, args.plot, unit=unit)
+    if args.json:
+        print(json.dumps(plan.to_dict()))
+    else:
+        _print_plan(plan)
+    return 0 if plan.feasible else 1
+
+
+def command_plan(args):
+    return _emit(plan_problem(load_problem(args.problem)), args)
+
+
+def _case_a_rows(report):
+    rows = [['A', 'intervals h [s]', ', '.join(f'{h:g}' for h in paper_cases.CASE_A_INTERVALS),
+             ', '.join(f'{h:.3f}' for h in report.ours.intervals)],
+            ['A', 'jerk integral [deg²/s⁵]', f'{report.papers_intervals.objective:.1f} '
+             '(paper h in our model)', f'{report.ours.objective:.1f}'],
+            ['A', 'all limits hold', report.papers_intervals.feasible, report.ours.feasible]]
+    ours = report.means('ours')
+    for name in LIMIT_NAMES:
+        paper = paper_cases.TABLE_III['paper'][name]
+        rows.append(['A', f'Table III mean |{name[0]}| per joint',
+                     ', '.join(f'{v:.2f}' for v in paper),
+                     ', '.join(f'{v:.2f}' for v in ours[name])])
+    return rows
+
+
+def _case_b_rows(report):
+    claims = paper_cases.CASE_B_CLAIMS
+    evaluated = report.papers_intervals.peaks.values.max(axis=1)
+    rows = [['B', 'T = 150 ms feasible', 'yes (claimed)', report.ours.feasible],
+            ['B', 'intervals h [ms]', ', '.join(f'{h * 1e3:g}' for h in
+                                                paper_cases.CASE_B_INTERVALS),
+             ', '.join(f'{h * 1e3:.3f}' for h in report.ours.intervals) + ' (least peak)']]
+    ours_peaks = report.ours.peaks.values.max(axis=1)
+    for k, name in enumerate(LIMIT_NAMES):
+        rows.append(['B', f'max |{name[0]}| [mm/s^{k + 1}]', f'{claims[name]:g}',
+                     f'{evaluated[k]:.1f} at paper h; {ours_peaks[k]:.1f} at ours'])
+    rows.append(['B', 'minimum feasible T [s]', '-', f'{report.ours.min_feasible_time:.4f}'])
+    return rows
+
+
+def command_paper(args):
+    report_a = paper_cases.case_a(load_problem(config_path('gasparetto_6dof.yaml')))
+    report_b = paper_cases.case_b(load_problem(config_path('stewart_paper.yaml')))
+    if args.json:
+        print(json.dumps({'case_a': report_a.ours.to_dict(),
+                          'case_a_paper_intervals': report_a.papers_intervals.to_dict(),
+                          'case_b': report_b.ours.to_dict(),
+                          'case_b_paper_intervals': report_b.papers_intervals.to_dict()}))
+    else:
+        print(table(['case', 'quantity', 'paper', 'ours'],
+                    _case_a_rows(report_a) + _case_b_rows(report_b)))
+        print(f'\nCase B: {report_b.ours.message}')
+    if args.out:
+        from .plotting import plot_plan
+        out = Path(args.out)
+        plot_plan(report_a.ours, out / 'case_a.png', 'Case A (paper Tables I-II), T = 9.1 s',
+                  unit='deg')
+        plot_plan(report_b.ours, out / 'case_b.png',
+                  'Case B (paper Tables IV-V) at T = 150 ms: infeasible, least-peak h',
+                  unit='mm')
+        if not args.json:
+            print(f'plots: {out / "case_a.png"}, {out / "case_b.png"}')
+    return 0 if report_a.ours.feasible and not report_b.ours.feasible else 1
+
+
+def _output_options(parser):
+    parser.add_argument('--json', action='store_true', help='print one JSON object')
+    parser.add_argument('--plot', metavar='PNG', help='write a plot of the plan')
+    parser.add_argument('--csv', metavar='CSV', help='write the servo-period samples')
+
+
+def build_parser():
+    parser = argparse.ArgumentParser(prog='jerk-planner', description=__doc__)
+    commands = parser.add_subparsers(dest='command', required=True)
+    plan = commands.add_parser('plan', help='plan a joint-space problem file')
+    plan.add_argument('problem', help='problem YAML (README, "Problem files")')
+    _output_options(plan)
+    plan.set_defaults(run=command_plan)
+    paper = commands.add_parser('paper', help="the paper's Cases A and B against our results")
+    paper.add_argument('--json', action='store_true')
+    paper.add_argument('--out', metavar='DIR', help='write the plots here')
+    paper.set_defaults(run=command_paper)
+    return parser
+
+
+def main(argv=None):
+    args = build_parser().parse_args(argv)
+    try:
+        return args.run(args)
+    except (ProblemError, CommandError, FileNotFoundError) as error:
+        print(f'jerk-planner {args.command}: error: {error}', file=sys.stderr)
+        return 2
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,512 @@
+# Copyright 2026 jerk_planner developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Jerk-optimal interval scheduling (paper Sec. II, Eq. 13-20) and its two variants.
+
+``plan(problem)`` chooses the intervals h of the virtual-knot spline:
+
+- ``fixed_time``: minimise the jerk integral (Eq. 15) subject to the velocity,
+  acceleration and jerk limits (Eq. 16-19), sum h = T and h_i >= w (Eq. 14);
+- ``min_time``: the smallest T for which every limit holds (rounded up to the servo period
+  when that keeps the limits, which it does for rest-to-rest motion);
+- ``time_jerk``: minimise k_T T + k_J * jerk integral (Gasparetto and Zanotto 2008).
+
+The paper's SQP-F is replaced by scipy's SLSQP with exact gradients. A request whose limits
+cannot all hold is a result, not an exception: it names the limit and joint that fail,
+the smallest achievable ratio of peak to limit at the requested T, and the minimum
+feasible T. Every returned plan is checked on dense samples at the servo period.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+import enum
+import logging
+import time
+
+import numpy as np
+
+from .constraints import exact_peaks, limit_ratio_jacobian, limit_ratios, Peaks
+from .objective import jerk_integral, jerk_integral_gradient
+from .problem import LIMIT_NAMES, Mode, Problem
+from .sampling import sample, sampled_peaks, Samples, within_limits
+from .spline import KnotSpline
+from .sqp import IntervalModel, minimize_sqp
+
+logger = logging.getLogger(__name__)
+
+
+class PlanStatus(str, enum.Enum):
+    OK = 'ok'
+    INFEASIBLE = 'infeasible'
+    NOT_CONVERGED = 'not_converged'
+
+
+@dataclass(frozen=True)
+class Plan:
+    """
+    A planned trajectory and how it was obtained.
+
+    Attributes
+    ----------
+    status : PlanStatus
+        ``OK`` only when every limit holds on the dense samples.
+    spline : KnotSpline
+        The spline at the chosen intervals (also for an infeasible request: the best found).
+    objective : float
+        Sum over joints of the integral of squared jerk (paper Eq. 15), units^2/s^5.
+    peaks : Peaks
+        Largest |v|, |a|, |j| per joint on the samples at the servo period.
+    iterations : int
+        SQP iterations over all phases.
+    solve_time_s : float
+        Wall time of :func:`plan`.
+    message : str
+        One human-readable line.
+    min_feasible_time : float or None
+        The smallest T (s) at which the limits hold, where it was computed.
+    best_ratio : float or None
+        For an infeasible fixed-time request: the smallest achievable largest ratio of a
+        peak to its limit at the requested T.
+
+    """
+
+    problem: Problem
+    status: PlanStatus
+    spline: KnotSpline
+    objective: float
+    peaks: Peaks
+    iterations: int
+    solve_time_s: float
+    message: str
+    min_feasible_time: float | None = None
+    best_ratio: float | None = None
+
+    @property
+    def feasible(self) -> bool:
+        return self.status is PlanStatus.OK
+
+    @property
+    def intervals(self) -> np.ndarray:
+        return self.spline.intervals
+
+    @property
+    def execution_time(self) -> float:
+        return self.spline.duration
+
+    @property
+    def virtual_points(self) -> np.ndarray:
+        """Positions of the two virtual knots, shape (N, 2)."""
+        return self.spline.positions[[1, -2]].T
+
+    def samples(self) -> Samples:
+        return sample(self.spline, self.problem.servo_period)
+
+    def to_dict(self) -> dict:
+        """Return the plan as plain JSON types (the ``--json`` output of the CLI)."""
+        values = self.peaks.values
+        result = {
+            'feasible': self.feasible,
+            'status': self.status.value,
+            'mode': self.problem.mode.value,
+            'joint_names': list(self.problem.joint_names),
+            'intervals': self.intervals.tolist(),
+            'knot_times': self.spline.times.tolist(),
+            'execution_time': self.execution_time,
+            'objective': self.objective,
+            'max_abs_velocity': values[0].tolist(),
+            'max_abs_acceleration': values[1].tolist(),
+            'max_abs_jerk': values[2].tolist(),
+            'peak_ratios': {'velocity': self.peaks.ratios[0].tolist(),
+                            'acceleration': self.peaks.ratios[1].tolist(),
+                            'jerk': self.peaks.ratios[2].tolist()},
+            'virtual_points': self.virtual_points.tolist(),
+            'iterations': self.iterations,
+            'solve_time_s': self.solve_time_s,
+            'message': self.message,
+        }
+        if self.min_feasible_time is not None:
+            result['min_feasible_time'] = self.min_feasible_time
+        if self.best_ratio is not None:
+            result['best_ratio'] = self.best_ratio
+        return result
+
+
+def proportional_intervals(problem: Problem, duration: float = 1.0) -> np.ndarray:
+    """
+    Intervals proportional to the slowest joint's travel time per gap (paper Eq. 20).
+
+    The first and last real gaps each contain a virtual knot and are split in halves.
+    Gaps without motion get a small share so that every interval stays positive.
+    """
+    travel = np.max(np.abs(np.diff(problem.waypoints, axis=0)) / problem.limits.velocity, axis=1)
+    floor = 0.05 * travel.max() if travel.max() > 0 else 1.0
+    travel = np.maximum(travel, floor)
+    if travel.size == 1:
+        shares = np.array([travel[0] / 3] * 3)
+    else:
+        shares = np.concatenate([[travel[0] / 2] * 2, travel[1:-1], [travel[-1] / 2] * 2])
+    return duration * shares / shares.sum()
+
+
+def uniform_intervals(problem: Problem, duration: float) -> np.ndarray:
+    return np.full(problem.interval_count, duration / problem.interval_count)
+
+
+class _Rows:
+    """Limit rows 1 -+ ratio >= 0 in scaled variables x = h / scale."""
+
+    def __init__(self, model: IntervalModel, scale: float):
+        self.model = model
+        self.scale = scale
+        self.limits = model.problem.limits
+
+    def values(self, x):
+        ratios = limit_ratios(self.model.spline(x * self.scale), self.limits)
+        return np.concatenate([1 - ratios, 1 + ratios])
+
+    def jacobian(self, x):
+        spline, sensitivity = self.model.sensitivity(x * self.scale)
+        d = limit_ratio_jacobian(spline, sensitivity, self.limits) * self.scale
+        return np.vstack([-d, d])
+
+
+def _evaluate_peaks(spline: KnotSpline, problem: Problem) -> Peaks:
+    return sampled_peaks(sample(spline, problem.servo_period), problem.limits)
+
+
+def _exactly_feasible(spline: KnotSpline, problem: Problem) -> bool:
+    return within_limits(exact_peaks(spline, problem.limits))
+
+
+def _solve_jerk_at_time(model, duration, h0, max_iterations):
+    """Phase: minimise the jerk integral at fixed total time (paper Eq. 13-14)."""
+    problem = model.problem
+    scale = duration
+    reference = max(jerk_integral(model.spline(h0)), 1e-300)
+
+    def objective(x):
+        spline, sensitivity = model.sensitivity(x * scale)
+        return (jerk_integral(spline) / reference,
+                jerk_integral_gradient(spline, sensitivity) * scale / reference)
+
+    rows = _Rows(model, scale)
+    total = (lambda x: np.array([x.sum() - 1.0]), lambda x: np.ones((1, x.size)))
+    return minimize_sqp(objective, h0 / scale, np.full(h0.size, problem.min_interval / scale),
+                        (rows.values, rows.jacobian), total, max_iterations)
+
+
+def _solve_minimax_ratio(model, duration, h0, max_iterations):
+    """Phase: the smallest achievable largest ratio of peak to limit at fixed total time."""
+    problem = model.problem
+    scale = duration
+    k = h0.size
+
+    def objective(y):
+        gradient = np.zeros(k + 1)
+        gradient[-1] = 1.0
+        return y[-1], gradient
+
+    def values(y):
+        ratios = limit_ratios(model.spline(y[:-1] * scale), problem.limits)
+        return np.concatenate([y[-1] - ratios, y[-1] + ratios])
+
+    def jacobian(y):
+        spline, sensitivity = model.sensitivity(y[:-1] * scale)
+        d = limit_ratio_jacobian(spline, sensitivity, problem.limits) * scale
+        ones = np.ones((d.shape[0], 1))
+        return np.vstack([np.hstack([-d, ones]), np.hstack([d, ones])])
+
+    start_ratio = np.max(np.abs(limit_ratios(model.spline(h0), problem.limits)))
+    total = (lambda y: np.array([y[:-1].sum() - 1.0]),
+             lambda y: np.concatenate([np.ones(k), [0.0]])[None, :])
+    lower = np.concatenate([np.full(k, problem.min_interval / scale), [0.0]])
+    y0 = np.concatenate([h0 / scale, [start_ratio]])
+    return minimize_sqp(objective, y0, lower, (values, jacobian), total, max_iterations)
+
+
+def _feasible_start(model):
+    """
+    Intervals at which every limit holds, by time scaling of the proportional shape.
+
+    For rest-to-rest motion, scaling all intervals by c scales velocity by 1/c,
+    acceleration by 1/c^2 and jerk by 1/c^3, so the first guess is exact; otherwise the
+    time is stretched until the limits hold.
+    """
+    problem = model.problem
+    shape = proportional_intervals(problem)
+    ratios = exact_peaks(model.spline(shape), problem.limits).ratios.max(axis=1)
+    duration = max(ratios[0], np.sqrt(ratios[1]), np.cbrt(ratios[2]),
+                   problem.min_interval / shape.min()) * (1 + 1e-9)
+    for _ in range(80):
+        if _exactly_feasible(model.spline(shape * duration), problem):
+            return shape * duration
+        duration *= 1.25
+    raise RuntimeError('no feasible execution time found by time scaling')
+
+
+def _scaled_minimum_time(model, shape):
+    """Smallest T at which ``shape`` (summing to 1) meets every limit, by time scaling."""
+    ratios = exact_peaks(model.spline(shape), model.problem.limits).ratios.max(axis=1)
+    return max(ratios[0], np.sqrt(ratios[1]), np.cbrt(ratios[2]),
+               model.problem.min_interval / shape.min())
+
+
+def _solve_min_time_at_rest(model, max_iterations):
+    """
+    Minimum time for rest-to-rest motion as a minimax over the interval shape.
+
+    Scaling every interval by c scales velocity by 1/c, acceleration by 1/c^2 and jerk by
+    1/c^3 (the virtual positions do not change), so with h = T x, sum x = 1, the limits
+    read u^k >= ratio_k(T0 x) for k = 1, 2, 3 with T = u T0. Every iterate's shape maps to
+    a feasible T by scaling, and the best one seen is kept.
+    """
+    problem = model.problem
+    shape = proportional_intervals(problem)
+    reference = _scaled_minimum_time(model, shape)
+    k = shape.size
+    limits = problem.limits
+    powers = None
+    best = {'time': reference, 'shape': shape}
+
+    def keep_best(x):
+        if np.all(x > 0):
+            x = x / x.sum()
+            time_needed = _scaled_minimum_time(model, x)
+            if time_needed < best['time']:
+                best.update(time=time_needed, shape=x)
+
+    def objective(y):
+        gradient = np.zeros(k + 1)
+        gradient[-1] = 1.0
+        return y[-1], gradient
+
+    def values(y):
+        nonlocal powers
+        x, u = y[:-1], y[-1]
+        spline = model.spline(x * reference)
+        ratios = limit_ratios(spline, limits)
+        if powers is None:
+            powers = _ratio_powers(spline)
+        keep_best(x)
+        bound = u**powers
+        return np.concatenate([bound - ratios, bound + ratios,
+                               u * reference * x / problem.min_interval - 1])
+
+    def jacobian(y):
+        x, u = y[:-1], y[-1]
+        spline, sensitivity = model.sensitivity(x * reference)
+        d = limit_ratio_jacobian(spline, sensitivity, limits) * reference
+        d_bound = (powers * u**(powers - 1))[:, None]
+        interval_rows = np.hstack([np.diag(np.full(k, u * reference / problem.min_interval)),
+                                   (reference * x / problem.min_interval)[:, None]])
+        return np.vstack([np.hstack([-d, d_bound]), np.hstack([d, d_bound]), interval_rows])
+
+    total = (lambda y: np.array([y[:-1].sum() - 1.0]),
+             lambda y: np.concatenate([np.ones(k), [0.0]])[None, :])
+    lower = np.concatenate([np.full(k, 1e-9), [1e-9]])
+    result = minimize_sqp(objective, np.concatenate([shape, [1.0]]), lower,
+                          (values, jacobian), total, max_iterations)
+    keep_best(result.x[:-1])
+    return best['shape'] * best['time'] * (1 + 1e-9), result
+
+
+def _ratio_powers(spline):
+    """Return the time-scaling power (1, 2 or 3) of every row of :func:`limit_ratios`."""
+    n, N = spline.positions.shape
+    counts = (n - 2, n - 1, n - 2, n - 1)
+    return np.concatenate([np.full(c * N, p) for c, p in zip(counts, (1, 1, 2, 3))])
+
+
+def _solve_min_time(model, max_iterations):
+    """Phase: minimise T = sum h subject to the limits, from a feasible start."""
+    problem = model.problem
+    if problem.boundary.is_at_rest:
+        return _solve_min_time_at_rest(model, max_iterations)
+    h0 = _feasible_start(model)
+    scale = h0.sum()
+
+    def objective(x):
+        return x.sum(), np.ones(x.size)
+
+    rows = _Rows(model, scale)
+    result = minimize_sqp(objective, h0 / scale, np.full(h0.size, problem.min_interval / scale),
+                          (rows.values, rows.jacobian), None, max_iterations)
+    h = result.x * scale
+    if not _exactly_feasible(model.spline(h), problem):
+        h = h0
+    return h, result
+
+
+def _round_up_to_period(model, intervals):
+    """Stretch to the next multiple of the servo period when the limits still hold."""
+    problem = model.problem
+    duration = intervals.sum()
+    steps = np.ceil(duration / problem.servo_period - 1e-9)
+    stretched = intervals * (steps * problem.servo_period / duration)
+    if _exactly_feasible(model.spline(stretched), problem):
+        return stretched
+    return intervals
+
+
+def minimum_feasible_time(problem: Problem, max_iterations: int = 200) -> float:
+    """Return the smallest total time (s) at which every limit holds (SLSQP, local)."""
+    h, _ = _solve_min_time(IntervalModel(problem), max_iterations)
+    return float(h.sum())
+
+
+def _solve_time_jerk(model, max_iterations):
+    """Phase: minimise k_T T + k_J * jerk integral subject to the limits."""
+    problem = model.problem
+    h0 = _feasible_start(model) * 1.5
+    scale = h0.sum()
+    weights = problem.weights
+    spline0 = model.spline(h0)
+    reference = weights.time * h0.sum() + weights.jerk * jerk_integral(spline0)
+
+    def objective(x):
+        spline, sensitivity = model.sensitivity(x * scale)
+        value = weights.time * x.sum() * scale + weights.jerk * jerk_integral(spline)
+        gradient = (weights.time + weights.jerk * jerk_integral_gradient(spline, sensitivity))
+        return value / reference, gradient * scale / reference
+
+    rows = _Rows(model, scale)
+    result = minimize_sqp(objective, h0 / scale, np.full(h0.size, problem.min_interval / scale),
+                          (rows.values, rows.jacobian), None, max_iterations)
+    return result.x * scale, result
+
+
+def _describe_peaks(peaks: Peaks) -> str:
+    worst = peaks.ratios.max(axis=1)
+    return f'peak ratios v {worst[0]:.3f}, a {worst[1]:.3f}, j {worst[2]:.3f}'
+
+
+def _finish(problem, spline, status, iterations, started, message, **extra) -> Plan:
+    peaks = _evaluate_peaks(spline, problem)
+    if status is PlanStatus.OK and not within_limits(peaks):
+        limit, joint, ratio = peaks.worst()
+        status = PlanStatus.NOT_CONVERGED
+        message = (f'verification failed: {limit} of {problem.joint_names[joint]} reaches '
+                   f'{ratio:.6f} of its limit on the {problem.servo_period:g} s samples')
+    plan = Plan(problem, status, spline, jerk_integral(spline), peaks, iterations,
+                time.perf_counter() - started, message, **extra)
+    logger.debug('plan: %s', plan.message)
+    return plan
+
+
+def _infeasible_fixed_time(model, duration, h0, iterations, started, max_iterations):
+    problem = model.problem
+    minimax = _solve_minimax_ratio(model, duration, h0, max_iterations)
+    iterations += minimax.iterations
+    h = minimax.x[:-1] * duration
+    h *= duration / h.sum()
+    spline = model.spline(h)
+    ratios = exact_peaks(spline, problem.limits)
+    limit, joint, ratio = ratios.worst()
+    if ratio <= 1 - 1e-9:
+        retry = _solve_jerk_at_time(model, duration, h, max_iterations)
+        iterations += retry.iterations
+        candidate = model.spline(retry.x * duration)
+        if _exactly_feasible(candidate, problem):
+            peaks = exact_peaks(candidate, problem.limits)
+            return _finish(problem, candidate, PlanStatus.OK, iterations, started,
+                           f'fixed_time T={duration:g} s, {_describe_peaks(peaks)}')
+        return _finish(problem, spline, PlanStatus.OK, iterations, started,
+                       f'fixed_time T={duration:g} s (least-peak intervals), '
+                       f'{_describe_peaks(ratios)}')
+    t_min = minimum_feasible_time(problem, max_iterations)
+    kind = LIMIT_NAMES.index(limit)
+    peak = ratios.values[kind, joint]
+    limit_value = problem.limits.as_rows()[kind, joint]
+    message = (f'infeasible at T={duration:g} s: the {limit} limit of '
+               f'{problem.joint_names[joint]} cannot be met, the smallest achievable peak is '
+               f'{ratio:.3f} x the limit ({peak:.6g} > {limit_value:.6g}); '
+               f'minimum feasible T = {t_min:.6g} s')
+    return _finish(problem, spline, PlanStatus.INFEASIBLE, iterations, started, message,
+                   min_feasible_time=t_min, best_ratio=ratio)
+
+
+def plan(problem: Problem, initial_intervals=None, max_iterations: int = 200) -> Plan:
+    """
+    Plan the jerk-optimal trajectory of ``problem`` (paper Sec. II).
+
+    Parameters
+    ----------
+    problem : Problem
+        What to plan.
+    initial_intervals : array_like, shape (n-1,), optional
+        Starting intervals in s (scaled to T in ``fixed_time``); by default proportional to
+        the slowest joint's travel time (paper Eq. 20).
+    max_iterations : int
+        SLSQP iteration cap per phase.
+
+    Returns
+    -------
+    Plan
+        With status ``OK``, ``INFEASIBLE`` or ``NOT_CONVERGED``; never raises for a
+        well-formed problem.
+
+    """
+    started = time.perf_counter()
+    model = IntervalModel(problem)
+    if problem.mode is Mode.FIXED_TIME:
+        duration = float(problem.execution_time)
+        if initial_intervals is None:
+            h0 = proportional_intervals(problem, duration)
+        else:
+            h0 = np.asarray(initial_intervals, dtype=float)
+            h0 = h0 * duration / h0.sum()
+        h0 = np.maximum(h0, problem.min_interval)
+        h0 *= duration / h0.sum()
+        result = _solve_jerk_at_time(model, duration, h0, max_iterations)
+        spline = model.spline(result.x * duration)
+        if _exactly_feasible(spline, problem):
+            return _finish(problem, spline, PlanStatus.OK, result.iterations, started,
+                           f'fixed_time T={duration:g} s, '
+                           f'{_describe_peaks(exact_peaks(spline, problem.limits))}')
+        return _infeasible_fixed_time(model, duration, h0, result.iterations, started,
+                                      max_iterations)
+    if problem.mode is Mode.MIN_TIME:
+        h, result = _solve_min_time(model, max_iterations)
+        h = _round_up_to_period(model, h)
+        spline = model.spline(h)
+        return _finish(problem, spline, PlanStatus.OK, result.iterations, started,
+                       f'min_time T={h.sum():.6g} s, '
+                       f'{_describe_peaks(exact_peaks(spline, problem.limits))}',
+                       min_feasible_time=float(h.sum()))
+    h, result = _solve_time_jerk(model, max_iterations)
+    spline = model.spline(h)
+    status = PlanStatus.OK if _exactly_feasible(spline, problem) else PlanStatus.NOT_CONVERGED
+    return _finish(problem, spline, status, result.iterations, started,
+                   f'time_jerk T={h.sum():.6g} s (weights time {problem.weights.time:g}, '
+                   f'jerk {problem.weights.jerk:g}), '
+                   f'{_describe_peaks(exact_peaks(spline, problem.limits))}')
+
+
+def evaluate(problem: Problem, intervals) -> Plan:
+    """Evaluate the plan at given intervals without optimising (e.g. the paper's h)."""
+    started = time.perf_counter()
+    h = np.asarray(intervals, dtype=float)
+    if h.shape != (problem.interval_count,) or np.any(h <= 0):
+        raise ValueError(f'intervals: expected {problem.interval_count} positive values, '
+                         f'got {h.tolist()}')
+    spline = IntervalModel(problem).spline(h)
+    peaks = exact_peaks(spline, problem.limits)
+    if within_limits(peaks):
+        return _finish(problem, spline, PlanStatus.OK, 0, started,
+                       f'evaluated T={h.sum():g} s, {_describe_peaks(peaks)}')
+    limit, joint, ratio = peaks.worst()
+    return _finish(problem, spline, PlanStatus.INFEASIBLE, 0, started,
+                   f'evaluated T={h.sum():g} s: the {limit} limit of '
+                   f'{problem.joint_names[joint]} is exceeded, {ratio:.3f} x the limit')

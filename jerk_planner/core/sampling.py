@@ -1,0 +1,76 @@
+# Copyright 2026 jerk_planner developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Dense samples of a spline at the servo period, and the limits verified on them."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .constraints import Peaks
+from .problem import Limits
+from .spline import KnotSpline
+
+#: Relative slack allowed on a limit when verifying samples (solver round-off).
+LIMIT_TOLERANCE = 1e-6
+
+
+@dataclass(frozen=True)
+class Samples:
+    """
+    A trajectory sampled on a uniform grid.
+
+    Attributes
+    ----------
+    times : ndarray, shape (k,)
+        Sample times in s: 0, dt, 2 dt, ..., and T itself when T is not on the grid.
+    positions, velocities, accelerations, jerks : ndarray, shape (k, N)
+
+    """
+
+    times: np.ndarray
+    positions: np.ndarray
+    velocities: np.ndarray
+    accelerations: np.ndarray
+    jerks: np.ndarray
+
+
+def sample_times(duration: float, period: float) -> np.ndarray:
+    """0, dt, 2 dt, ... up to ``duration``, which is always the last sample."""
+    count = int(np.floor(duration / period + 1e-9))
+    times = np.arange(count + 1) * period
+    if duration - times[-1] > 1e-9 * max(1.0, duration):
+        times = np.append(times, duration)
+    else:
+        times[-1] = duration
+    return times
+
+
+def sample(spline: KnotSpline, period: float = 0.001) -> Samples:
+    """Sample position, velocity, acceleration and jerk every ``period`` seconds."""
+    times = sample_times(spline.duration, period)
+    poly = spline.ppoly()
+    return Samples(times, poly(times), poly(times, 1), poly(times, 2), poly(times, 3))
+
+
+def sampled_peaks(samples: Samples, limits: Limits) -> Peaks:
+    """Largest |velocity|, |acceleration|, |jerk| over the samples, and their ratios."""
+    values = np.stack([np.max(np.abs(x), axis=0)
+                       for x in (samples.velocities, samples.accelerations, samples.jerks)])
+    return Peaks(values, values / limits.as_rows())
+
+
+def within_limits(peaks: Peaks) -> bool:
+    return bool(np.all(peaks.ratios <= 1 + LIMIT_TOLERANCE))

@@ -1,0 +1,86 @@
+# Copyright 2026 jerk_planner developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Sequential quadratic programming over the intervals: a thin layer over scipy's SLSQP.
+
+The algorithm (which objective, which rows) lives in :mod:`.planner`; this module only
+caches the spline per iterate and adapts callables to ``scipy.optimize.minimize``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import Bounds, minimize
+
+from .problem import Problem
+from .spline import KnotSpline, solve_spline, spline_sensitivity, SplineSensitivity
+
+
+class IntervalModel:
+    """Solves the spline for intervals h and keeps the last solution and its sensitivity."""
+
+    def __init__(self, problem: Problem):
+        self.problem = problem
+        self._intervals = None
+        self._spline = None
+        self._sensitivity = None
+        self.evaluations = 0
+
+    def spline(self, intervals) -> KnotSpline:
+        self._update(intervals, with_sensitivity=False)
+        return self._spline
+
+    def sensitivity(self, intervals) -> tuple[KnotSpline, SplineSensitivity]:
+        self._update(intervals, with_sensitivity=True)
+        return self._spline, self._sensitivity
+
+    def _update(self, intervals, with_sensitivity):
+        h = np.asarray(intervals, dtype=float)
+        if self._intervals is None or not np.array_equal(h, self._intervals):
+            self._intervals = h.copy()
+            self._spline = solve_spline(self.problem.waypoints, h, self.problem.boundary)
+            self._sensitivity = None
+            self.evaluations += 1
+        if with_sensitivity and self._sensitivity is None:
+            self._sensitivity = spline_sensitivity(self._spline, self.problem.boundary)
+
+
+@dataclass(frozen=True)
+class SqpResult:
+    """Outcome of one SLSQP run: the final iterate and how it ended."""
+
+    x: np.ndarray
+    converged: bool
+    iterations: int
+    message: str
+
+
+def minimize_sqp(objective, x0, lower_bounds, inequality=None, equality=None,
+                 max_iterations=200, tolerance=1e-10) -> SqpResult:
+    """
+    Minimise ``objective(x) -> (value, gradient)`` subject to rows >= 0 and == 0.
+
+    ``inequality`` and ``equality`` are pairs (values(x), jacobian(x)).
+    """
+    constraints = []
+    for kind, pair in (('ineq', inequality), ('eq', equality)):
+        if pair is not None:
+            constraints.append({'type': kind, 'fun': pair[0], 'jac': pair[1]})
+    result = minimize(objective, np.asarray(x0, dtype=float), jac=True, method='SLSQP',
+                      bounds=Bounds(lower_bounds, np.inf), constraints=constraints,
+                      options={'maxiter': max_iterations, 'ftol': tolerance})
+    return SqpResult(np.asarray(result.x), bool(result.success), int(result.nit),
+                     str(result.message))

@@ -1,0 +1,62 @@
+# Copyright 2026 jerk_planner developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Figures for plans and runs (matplotlib, Agg backend, imported only when plotting)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+
+def _pyplot():
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def plot_plan(plan, path, title: str = '', unit: str = 'unit') -> Path:
+    """
+    Position, velocity, acceleration and jerk of every joint, limits dashed.
+
+    ``unit`` names the position unit in the axis labels (e.g. ``deg``, ``mm``, ``m``).
+    """
+    plt = _pyplot()
+    samples = plan.samples()
+    limits = plan.problem.limits.as_rows()
+    figure, axes = plt.subplots(4, 1, sharex=True, figsize=(9, 10))
+    panels = ((samples.positions, f'position [{unit}]', None),
+              (samples.velocities, f'velocity [{unit}/s]', limits[0]),
+              (samples.accelerations, f'acceleration [{unit}/s²]', limits[1]),
+              (samples.jerks, f'jerk [{unit}/s³]', limits[2]))
+    for axis, (values, label, limit) in zip(axes, panels):
+        lines = axis.plot(samples.times, values, linewidth=1)
+        if limit is not None:
+            for line, value in zip(lines, limit):
+                axis.axhline(value, color=line.get_color(), linestyle=':', linewidth=0.8)
+                axis.axhline(-value, color=line.get_color(), linestyle=':', linewidth=0.8)
+        for knot in plan.spline.times:
+            axis.axvline(knot, color='0.85', linewidth=0.6, zorder=0)
+        axis.set_ylabel(label)
+        axis.grid(True, alpha=0.3)
+    axes[0].legend(plan.problem.joint_names, ncol=min(6, len(plan.problem.joint_names)),
+                   fontsize='small')
+    axes[-1].set_xlabel('time [s]')
+    figure.suptitle(title or f'{plan.problem.mode.value}: T = {plan.execution_time:.4g} s, '
+                    f'{plan.status.value}')
+    figure.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+    return path

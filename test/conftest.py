@@ -1,0 +1,39 @@
+# Copyright 2026 jerk_planner developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+from jerk_planner.core.problem import Boundary, Limits, Problem
+from jerk_planner.core.problem_file import load_problem
+from jerk_planner.resources import config_path
+import numpy as np
+import pytest
+
+
+@pytest.fixture(scope='session')
+def case_a():
+    return load_problem(config_path('gasparetto_6dof.yaml'))
+
+
+@pytest.fixture(scope='session')
+def case_b():
+    return load_problem(config_path('stewart_paper.yaml'))
+
+
+def random_problem(rng, point_count, joint_count=3, at_rest=True, **kwargs):
+    waypoints = np.cumsum(rng.normal(size=(point_count, joint_count)), axis=0)
+    limits = Limits(rng.uniform(1, 3, joint_count), rng.uniform(1, 3, joint_count),
+                    rng.uniform(1, 3, joint_count))
+    boundary = None
+    if not at_rest:
+        boundary = Boundary(*(rng.uniform(-0.3, 0.3, size=(4, joint_count))))
+    return Problem(waypoints, limits, boundary=boundary, **kwargs)

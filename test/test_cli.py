@@ -1,0 +1,125 @@
+# Copyright 2026 jerk_planner developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""``jerk-planner plan``: outputs and every bad-input path (one line, non-zero, no traceback)."""
+import json
+import os
+from pathlib import Path
+import re
+import subprocess
+import sys
+
+from jerk_planner.cli import main
+from jerk_planner.resources import config_path
+import pytest
+import yaml
+
+CASE_A = yaml.safe_load(config_path('gasparetto_6dof.yaml').read_text())
+
+
+def _write(tmp_path, data, name='problem.yaml'):
+    path = tmp_path / name
+    path.write_text(data if isinstance(data, str) else yaml.safe_dump(data))
+    return path
+
+
+def _with(**changes):
+    data = json.loads(json.dumps(CASE_A))
+    for key, value in changes.items():
+        if value is None:
+            data.pop(key)
+        else:
+            data[key] = value
+    return data
+
+
+def test_plan_json_on_case_a(capsys):
+    assert main(['plan', str(config_path('gasparetto_6dof.yaml')), '--json']) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data['feasible'] is True
+    assert data['execution_time'] == pytest.approx(9.1)
+    assert len(data['intervals']) == 5
+
+
+def test_plan_writes_csv_and_plot(tmp_path, capsys):
+    csv, png = tmp_path / 'plan.csv', tmp_path / 'plan.png'
+    assert main(['plan', str(config_path('gasparetto_6dof.yaml')), '--csv', str(csv),
+                 '--plot', str(png)]) == 0
+    lines = csv.read_text().splitlines()
+    assert lines[0].startswith('time,position_joint_1')
+    assert len(lines) == 1 + 9101
+    assert png.stat().st_size > 10_000
+    assert 'fixed_time T=9.1 s' in capsys.readouterr().out
+
+
+def test_infeasible_request_exits_1_and_reports_minimum_time(capsys):
+    assert main(['plan', str(config_path('stewart_paper.yaml')), '--json']) == 1
+    data = json.loads(capsys.readouterr().out)
+    assert data['feasible'] is False
+    assert data['min_feasible_time'] == pytest.approx(0.508, abs=0.002)
+    assert 'jerk limit' in data['message']
+
+
+BAD_INPUTS = [
+    (_with(waypoints=None), r"missing key 'waypoints'"),
+    (_with(limits=None), r"missing key 'limits'"),
+    (_with(colour='red'), r"unknown key 'colour'"),
+    (_with(waypoints=[[1, 2, 3, 4, 5, 6]]), r'waypoints: need at least 2 via points'),
+    (_with(waypoints=[[1, 2, 3], [4, 5, 6]]), r'waypoints: each point has 3 values'),
+    (_with(waypoints=[[1, 2, 3, 4, 5, 'x'], [1, 2, 3, 4, 5, 6]]),
+     r'waypoints: expected numbers'),
+    (_with(limits={'velocity': [1] * 6, 'acceleration': [1] * 6, 'jerk': [1, 1, 1, 1, 1, -2]}),
+     r'limits.jerk: must be positive, joint 5 is -2'),
+    (_with(limits={'velocity': [1] * 5, 'acceleration': [1] * 6, 'jerk': [1] * 6}),
+     r'limits: velocity, acceleration and jerk must have one value per joint'),
+    (_with(execution_time=0.004), r'execution_time: 0.004 s is shorter than 5 intervals'),
+    (_with(execution_time=None), r'execution_time: required for mode fixed_time'),
+    (_with(execution_time='fast'), r"execution_time: expected a number, got 'fast'"),
+    (_with(mode='quick'), r"mode: unknown mode 'quick'"),
+    (_with(boundary={'start_velocity': [1000] * 6}), r'boundary.start_velocity: joint joint_1'),
+    (_with(joint_names=['a', 'a', 'b', 'c', 'd', 'e']), r'joint_names: duplicate names'),
+    (_with(weights={'time': -1, 'jerk': 1}), r'weights.time: must be finite and >= 0'),
+    ('waypoints: [1, 2\nlimits: {', r'problem.yaml: line \d+, column \d+'),
+    ('- just\n- a list\n', r'expected a mapping of keys at the top level'),
+]
+
+
+@pytest.mark.parametrize('content, message', BAD_INPUTS)
+def test_bad_input_is_one_line_naming_the_field(tmp_path, capsys, content, message):
+    assert main(['plan', str(_write(tmp_path, content))]) == 2
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and 'Traceback' not in err
+    assert err.startswith('jerk-planner plan: error: ')
+    assert re.search(message, err), err
+
+
+def test_nan_waypoint_names_the_index(tmp_path, capsys):
+    text = yaml.safe_dump(CASE_A).replace('- -10', '- .nan', 1)
+    assert main(['plan', str(_write(tmp_path, text))]) == 2
+    assert 'waypoints: non-finite value at index (0, 0)' in capsys.readouterr().err
+
+
+def test_unreadable_file(tmp_path, capsys):
+    assert main(['plan', str(tmp_path / 'missing.yaml')]) == 2
+    assert 'cannot read' in capsys.readouterr().err
+
+
+def test_console_script_has_no_traceback_on_bad_input(tmp_path):
+    script = Path(sys.executable).with_name('jerk-planner')
+    done = subprocess.run([str(script), 'plan', str(_write(tmp_path, _with(mode='quick')))],
+                          capture_output=True, text=True, env=dict(os.environ), timeout=60)
+    assert done.returncode == 2
+    assert done.stderr.strip() == (
+        "jerk-planner plan: error: mode: unknown mode 'quick', expected one of fixed_time, "
+        'min_time, time_jerk')

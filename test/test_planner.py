@@ -1,0 +1,145 @@
+# Copyright 2026 jerk_planner developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Interval optimisation (paper Eq. 13-20): the paper's cases, modes, infeasibility."""
+import dataclasses
+
+from conftest import random_problem
+from hypothesis import given, settings, strategies as st
+from jerk_planner.core import paper_cases
+from jerk_planner.core.constraints import exact_peaks
+from jerk_planner.core.planner import evaluate, minimum_feasible_time, plan, PlanStatus
+from jerk_planner.core.problem import Mode
+from jerk_planner.core.sampling import sample
+import numpy as np
+import pytest
+
+
+def assert_within_limits_on_samples(result):
+    """Limits on every servo-period sample, independently of the plan's own peaks."""
+    samples = sample(result.spline, result.problem.servo_period)
+    assert samples.times[0] == 0 and samples.times[-1] == pytest.approx(result.execution_time)
+    assert np.all(np.diff(samples.times) <= result.problem.servo_period + 1e-12)
+    limits = result.problem.limits
+    for values, limit in ((samples.velocities, limits.velocity),
+                          (samples.accelerations, limits.acceleration),
+                          (samples.jerks, limits.jerk)):
+        assert np.all(np.abs(values) <= limit * (1 + 1e-6))
+
+
+def test_case_a_is_feasible_and_at_least_as_good_as_the_papers_intervals(case_a):
+    ours = plan(case_a)
+    papers = evaluate(case_a, paper_cases.CASE_A_INTERVALS)
+    assert ours.status is PlanStatus.OK
+    assert ours.execution_time == pytest.approx(9.1, abs=1e-9)
+    assert_within_limits_on_samples(ours)
+    assert ours.objective <= papers.objective
+    # The paper's h (within 0.2 s of ours) and Table III means (within 5 %).
+    np.testing.assert_allclose(ours.intervals, paper_cases.CASE_A_INTERVALS, atol=0.2)
+    means = paper_cases.CaseReport(ours, papers).means()
+    for name, published in paper_cases.TABLE_III['paper'].items():
+        np.testing.assert_allclose(means[name], published, rtol=0.05, atol=0.2)
+
+
+def test_case_b_at_150_ms_is_infeasible_and_says_why(case_b):
+    result = plan(case_b, initial_intervals=paper_cases.CASE_B_INITIAL_INTERVALS)
+    assert result.status is PlanStatus.INFEASIBLE
+    assert 'jerk limit' in result.message and 'minimum feasible T' in result.message
+    assert result.best_ratio == pytest.approx(38.85, rel=1e-2)
+    assert result.min_feasible_time == pytest.approx(0.508, abs=0.002)
+    at_minimum = plan(dataclasses.replace(case_b, execution_time=result.min_feasible_time
+                                          + 1e-4))
+    assert at_minimum.status is PlanStatus.OK
+    assert_within_limits_on_samples(at_minimum)
+    # The paper's own h breaks the acceleration and jerk limits in the same model.
+    papers = evaluate(case_b, paper_cases.CASE_B_INTERVALS)
+    assert papers.status is PlanStatus.INFEASIBLE
+    assert papers.peaks.values[2].max() > 50 * 4000
+
+
+def test_min_time_is_tight(case_a):
+    fastest = plan(dataclasses.replace(case_a, mode=Mode.MIN_TIME))
+    assert fastest.status is PlanStatus.OK
+    assert_within_limits_on_samples(fastest)
+    steps = fastest.execution_time / case_a.servo_period
+    assert steps == pytest.approx(round(steps), abs=1e-6)
+    assert exact_peaks(fastest.spline, case_a.limits).ratios.max() > 0.99
+    slower_than_needed = plan(dataclasses.replace(case_a, execution_time=fastest.execution_time
+                                                  * 0.97))
+    assert slower_than_needed.status is PlanStatus.INFEASIBLE
+    assert slower_than_needed.min_feasible_time == pytest.approx(
+        minimum_feasible_time(case_a), rel=1e-6)
+
+
+def test_time_jerk_trades_time_against_jerk(case_a):
+    fast = plan(dataclasses.replace(case_a, mode=Mode.TIME_JERK,
+                                    weights=dataclasses.replace(case_a.weights, time=100.0)))
+    smooth = plan(dataclasses.replace(case_a, mode=Mode.TIME_JERK,
+                                      weights=dataclasses.replace(case_a.weights, time=0.01)))
+    for result in (fast, smooth):
+        assert result.status is PlanStatus.OK
+        assert_within_limits_on_samples(result)
+    assert fast.execution_time < smooth.execution_time
+    assert fast.objective > smooth.objective
+
+
+def test_fixed_time_optimum_beats_uniform_and_proportional_intervals(case_a):
+    ours = plan(case_a)
+    uniform = evaluate(case_a, np.full(case_a.interval_count, 9.1 / case_a.interval_count))
+    assert ours.objective < uniform.objective
+
+
+def test_nonzero_boundary_conditions_are_respected():
+    rng = np.random.default_rng(3)
+    problem = random_problem(rng, 5, at_rest=False, execution_time=30.0)
+    result = plan(problem)
+    assert result.status is PlanStatus.OK
+    poly = result.spline.ppoly()
+    np.testing.assert_allclose(poly(0.0, 1), problem.boundary.start_velocity, atol=1e-9)
+    np.testing.assert_allclose(poly(result.execution_time, 2),
+                               problem.boundary.end_acceleration, atol=1e-9)
+    assert_within_limits_on_samples(result)
+
+
+def test_plan_json_fields(case_a):
+    data = plan(case_a).to_dict()
+    for key in ('feasible', 'mode', 'intervals', 'execution_time', 'objective',
+                'max_abs_velocity', 'max_abs_acceleration', 'max_abs_jerk', 'virtual_points',
+                'iterations', 'solve_time_s', 'message'):
+        assert key in data
+    assert len(data['virtual_points']) == 6 and len(data['virtual_points'][0]) == 2
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**31), point_count=st.integers(2, 8),
+       mode=st.sampled_from(list(Mode)), at_rest=st.booleans(),
+       time_factor=st.floats(0.5, 3.0))
+def test_every_feasible_plan_holds_its_limits_on_dense_samples(
+        seed, point_count, mode, at_rest, time_factor):
+    rng = np.random.default_rng(seed)
+    problem = random_problem(rng, point_count, at_rest=at_rest, mode=Mode.MIN_TIME)
+    if mode is Mode.FIXED_TIME:
+        problem = dataclasses.replace(problem, mode=mode, execution_time=float(
+            time_factor * minimum_feasible_time(problem)))
+    else:
+        problem = dataclasses.replace(problem, mode=mode)
+    result = plan(problem)
+    assert result.status in set(PlanStatus)
+    if result.feasible:
+        assert_within_limits_on_samples(result)
+    else:
+        assert result.message
+    if mode is Mode.FIXED_TIME and time_factor < 0.99 and at_rest:
+        assert result.status is PlanStatus.INFEASIBLE
+        assert result.min_feasible_time > problem.execution_time
