@@ -157,6 +157,9 @@ def main(argv=None):
     except (ProblemError, CommandError, FileNotFoundError) as error:
         print(f'jerk-planner {args.command}: error: {error}', file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        sys.stderr.close()
+        return 0
 
 
 if __name__ == '__main__':

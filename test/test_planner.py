@@ -35,7 +35,7 @@ def assert_within_limits_on_samples(result):
     for values, limit in ((samples.velocities, limits.velocity),
                           (samples.accelerations, limits.acceleration),
                           (samples.jerks, limits.jerk)):
-        assert np.all(np.abs(values) <= limit * (1 + 1e-6))
+        assert np.all(np.abs(values) <= limit)
 
 
 def test_case_a_is_feasible_and_at_least_as_good_as_the_papers_intervals(case_a):

@@ -42,9 +42,13 @@ from .objective import jerk_integral, jerk_integral_gradient
 from .problem import LIMIT_NAMES, Mode, Problem
 from .sampling import sample, sampled_peaks, Samples, within_limits
 from .spline import KnotSpline
-from .sqp import IntervalModel, minimize_sqp
+from .sqp import IntervalModel, minimize_sqp, SolverOptions
 
 logger = logging.getLogger(__name__)
+
+#: The solver aims this fraction inside every limit, so that SLSQP's round-off on active
+#: rows never shows as a sample beyond the limit; verification is strict.
+SOLVER_MARGIN = 1e-7
 
 
 class PlanStatus(str, enum.Enum):
@@ -174,11 +178,13 @@ class _Rows:
 
     def values(self, x):
         ratios = limit_ratios(self.model.spline(x * self.scale), self.limits)
+        ratios /= 1 - SOLVER_MARGIN
         return np.concatenate([1 - ratios, 1 + ratios])
 
     def jacobian(self, x):
         spline, sensitivity = self.model.sensitivity(x * self.scale)
-        d = limit_ratio_jacobian(spline, sensitivity, self.limits) * self.scale
+        d = limit_ratio_jacobian(spline, sensitivity, self.limits) * (
+            self.scale / (1 - SOLVER_MARGIN))
         return np.vstack([-d, d])
 
 
@@ -190,7 +196,7 @@ def _exactly_feasible(spline: KnotSpline, problem: Problem) -> bool:
     return within_limits(exact_peaks(spline, problem.limits))
 
 
-def _solve_jerk_at_time(model, duration, h0, max_iterations):
+def _solve_jerk_at_time(model, duration, h0, options):
     """Phase: minimise the jerk integral at fixed total time (paper Eq. 13-14)."""
     problem = model.problem
     scale = duration
@@ -204,10 +210,10 @@ def _solve_jerk_at_time(model, duration, h0, max_iterations):
     rows = _Rows(model, scale)
     total = (lambda x: np.array([x.sum() - 1.0]), lambda x: np.ones((1, x.size)))
     return minimize_sqp(objective, h0 / scale, np.full(h0.size, problem.min_interval / scale),
-                        (rows.values, rows.jacobian), total, max_iterations)
+                        (rows.values, rows.jacobian), total, options)
 
 
-def _solve_minimax_ratio(model, duration, h0, max_iterations):
+def _solve_minimax_ratio(model, duration, h0, options):
     """Phase: the smallest achievable largest ratio of peak to limit at fixed total time."""
     problem = model.problem
     scale = duration
@@ -233,7 +239,7 @@ def _solve_minimax_ratio(model, duration, h0, max_iterations):
              lambda y: np.concatenate([np.ones(k), [0.0]])[None, :])
     lower = np.concatenate([np.full(k, problem.min_interval / scale), [0.0]])
     y0 = np.concatenate([h0 / scale, [start_ratio]])
-    return minimize_sqp(objective, y0, lower, (values, jacobian), total, max_iterations)
+    return minimize_sqp(objective, y0, lower, (values, jacobian), total, options)
 
 
 def _feasible_start(model):
@@ -263,7 +269,7 @@ def _scaled_minimum_time(model, shape):
                model.problem.min_interval / shape.min())
 
 
-def _solve_min_time_at_rest(model, max_iterations):
+def _solve_min_time_at_rest(model, options):
     """
     Minimum time for rest-to-rest motion as a minimax over the interval shape.
 
@@ -317,7 +323,7 @@ def _solve_min_time_at_rest(model, max_iterations):
              lambda y: np.concatenate([np.ones(k), [0.0]])[None, :])
     lower = np.concatenate([np.full(k, 1e-9), [1e-9]])
     result = minimize_sqp(objective, np.concatenate([shape, [1.0]]), lower,
-                          (values, jacobian), total, max_iterations)
+                          (values, jacobian), total, options)
     keep_best(result.x[:-1])
     return best['shape'] * best['time'] * (1 + 1e-9), result
 
@@ -329,11 +335,11 @@ def _ratio_powers(spline):
     return np.concatenate([np.full(c * N, p) for c, p in zip(counts, (1, 1, 2, 3))])
 
 
-def _solve_min_time(model, max_iterations):
+def _solve_min_time(model, options):
     """Phase: minimise T = sum h subject to the limits, from a feasible start."""
     problem = model.problem
     if problem.boundary.is_at_rest:
-        return _solve_min_time_at_rest(model, max_iterations)
+        return _solve_min_time_at_rest(model, options)
     h0 = _feasible_start(model)
     scale = h0.sum()
 
@@ -342,7 +348,7 @@ def _solve_min_time(model, max_iterations):
 
     rows = _Rows(model, scale)
     result = minimize_sqp(objective, h0 / scale, np.full(h0.size, problem.min_interval / scale),
-                          (rows.values, rows.jacobian), None, max_iterations)
+                          (rows.values, rows.jacobian), None, options)
     h = result.x * scale
     if not _exactly_feasible(model.spline(h), problem):
         h = h0
@@ -360,13 +366,14 @@ def _round_up_to_period(model, intervals):
     return intervals
 
 
-def minimum_feasible_time(problem: Problem, max_iterations: int = 200) -> float:
+def minimum_feasible_time(problem: Problem,
+                          options: SolverOptions = SolverOptions()) -> float:
     """Return the smallest total time (s) at which every limit holds (SLSQP, local)."""
-    h, _ = _solve_min_time(IntervalModel(problem), max_iterations)
+    h, _ = _solve_min_time(IntervalModel(problem), options)
     return float(h.sum())
 
 
-def _solve_time_jerk(model, max_iterations):
+def _solve_time_jerk(model, options):
     """Phase: minimise k_T T + k_J * jerk integral subject to the limits."""
     problem = model.problem
     h0 = _feasible_start(model) * 1.5
@@ -383,7 +390,7 @@ def _solve_time_jerk(model, max_iterations):
 
     rows = _Rows(model, scale)
     result = minimize_sqp(objective, h0 / scale, np.full(h0.size, problem.min_interval / scale),
-                          (rows.values, rows.jacobian), None, max_iterations)
+                          (rows.values, rows.jacobian), None, options)
     return result.x * scale, result
 
 
@@ -405,9 +412,9 @@ def _finish(problem, spline, status, iterations, started, message, **extra) -> P
     return plan
 
 
-def _infeasible_fixed_time(model, duration, h0, iterations, started, max_iterations):
+def _infeasible_fixed_time(model, duration, h0, iterations, started, options):
     problem = model.problem
-    minimax = _solve_minimax_ratio(model, duration, h0, max_iterations)
+    minimax = _solve_minimax_ratio(model, duration, h0, options)
     iterations += minimax.iterations
     h = minimax.x[:-1] * duration
     h *= duration / h.sum()
@@ -415,7 +422,7 @@ def _infeasible_fixed_time(model, duration, h0, iterations, started, max_iterati
     ratios = exact_peaks(spline, problem.limits)
     limit, joint, ratio = ratios.worst()
     if ratio <= 1 - 1e-9:
-        retry = _solve_jerk_at_time(model, duration, h, max_iterations)
+        retry = _solve_jerk_at_time(model, duration, h, options)
         iterations += retry.iterations
         candidate = model.spline(retry.x * duration)
         if _exactly_feasible(candidate, problem):
@@ -425,7 +432,7 @@ def _infeasible_fixed_time(model, duration, h0, iterations, started, max_iterati
         return _finish(problem, spline, PlanStatus.OK, iterations, started,
                        f'fixed_time T={duration:g} s (least-peak intervals), '
                        f'{_describe_peaks(ratios)}')
-    t_min = minimum_feasible_time(problem, max_iterations)
+    t_min = minimum_feasible_time(problem, options)
     kind = LIMIT_NAMES.index(limit)
     peak = ratios.values[kind, joint]
     limit_value = problem.limits.as_rows()[kind, joint]
@@ -437,7 +444,8 @@ def _infeasible_fixed_time(model, duration, h0, iterations, started, max_iterati
                    min_feasible_time=t_min, best_ratio=ratio)
 
 
-def plan(problem: Problem, initial_intervals=None, max_iterations: int = 200) -> Plan:
+def plan(problem: Problem, initial_intervals=None,
+         options: SolverOptions = SolverOptions()) -> Plan:
     """
     Plan the jerk-optimal trajectory of ``problem`` (paper Sec. II).
 
@@ -448,8 +456,8 @@ def plan(problem: Problem, initial_intervals=None, max_iterations: int = 200) ->
     initial_intervals : array_like, shape (n-1,), optional
         Starting intervals in s (scaled to T in ``fixed_time``); by default proportional to
         the slowest joint's travel time (paper Eq. 20).
-    max_iterations : int
-        SLSQP iteration cap per phase.
+    options : SolverOptions
+        Iteration cap per phase and the gradient method.
 
     Returns
     -------
@@ -469,23 +477,23 @@ def plan(problem: Problem, initial_intervals=None, max_iterations: int = 200) ->
             h0 = h0 * duration / h0.sum()
         h0 = np.maximum(h0, problem.min_interval)
         h0 *= duration / h0.sum()
-        result = _solve_jerk_at_time(model, duration, h0, max_iterations)
+        result = _solve_jerk_at_time(model, duration, h0, options)
         spline = model.spline(result.x * duration)
         if _exactly_feasible(spline, problem):
             return _finish(problem, spline, PlanStatus.OK, result.iterations, started,
                            f'fixed_time T={duration:g} s, '
                            f'{_describe_peaks(exact_peaks(spline, problem.limits))}')
         return _infeasible_fixed_time(model, duration, h0, result.iterations, started,
-                                      max_iterations)
+                                      options)
     if problem.mode is Mode.MIN_TIME:
-        h, result = _solve_min_time(model, max_iterations)
+        h, result = _solve_min_time(model, options)
         h = _round_up_to_period(model, h)
         spline = model.spline(h)
         return _finish(problem, spline, PlanStatus.OK, result.iterations, started,
                        f'min_time T={h.sum():.6g} s, '
                        f'{_describe_peaks(exact_peaks(spline, problem.limits))}',
                        min_feasible_time=float(h.sum()))
-    h, result = _solve_time_jerk(model, max_iterations)
+    h, result = _solve_time_jerk(model, options)
     spline = model.spline(h)
     status = PlanStatus.OK if _exactly_feasible(spline, problem) else PlanStatus.NOT_CONVERGED
     return _finish(problem, spline, status, result.iterations, started,

@@ -23,9 +23,6 @@ from .constraints import Peaks
 from .problem import Limits
 from .spline import KnotSpline
 
-#: Relative slack allowed on a limit when verifying samples (solver round-off).
-LIMIT_TOLERANCE = 1e-6
-
 
 @dataclass(frozen=True)
 class Samples:
@@ -73,4 +70,5 @@ def sampled_peaks(samples: Samples, limits: Limits) -> Peaks:
 
 
 def within_limits(peaks: Peaks) -> bool:
-    return bool(np.all(peaks.ratios <= 1 + LIMIT_TOLERANCE))
+    """Check every peak against its limit, strictly: no slack for round-off."""
+    return bool(np.all(peaks.ratios <= 1))

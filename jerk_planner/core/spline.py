@@ -35,11 +35,11 @@ References
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.interpolate import PPoly
-from scipy.linalg import solve_banded
+from scipy.linalg.lapack import dgtsv
 
 
 @dataclass(frozen=True)
@@ -55,41 +55,44 @@ class KnotSpline:
         Knot positions q, the two virtual ones included.
     accelerations : ndarray, shape (n, N)
         Knot accelerations (the second derivatives of paper Eq. 1).
+    times : ndarray, shape (n,)
+        Knot times t_i in s, starting at 0 (derived).
+    slopes : ndarray, shape (n-1, N)
+        (q_{i+1} - q_i) / h_i (derived).
+    jerks : ndarray, shape (n-1, N)
+        Jerk on each interval, paper Eq. 10 with the lost dots restored:
+        J_i = (A_{i+1} - A_i) / h_i (derived).
+    velocities : ndarray, shape (n, N)
+        Knot velocities from paper Eq. 2 at each interval start, and at the end (derived).
 
     """
 
     intervals: np.ndarray
     positions: np.ndarray
     accelerations: np.ndarray
+    times: np.ndarray = field(init=False, repr=False)
+    slopes: np.ndarray = field(init=False, repr=False)
+    jerks: np.ndarray = field(init=False, repr=False)
+    velocities: np.ndarray = field(init=False, repr=False)
 
-    @property
-    def times(self) -> np.ndarray:
-        """Knot times t_i in s, shape (n,), starting at 0."""
-        return np.concatenate([[0.0], np.cumsum(self.intervals)])
+    def __post_init__(self):
+        h = self.intervals[:, None]
+        a = self.accelerations
+        slopes = (self.positions[1:] - self.positions[:-1]) / h
+        start = slopes - h * (2 * a[:-1] + a[1:]) / 6
+        end = slopes[-1] + h[-1] * (a[-2] + 2 * a[-1]) / 6
+        times = np.empty(self.intervals.size + 1)
+        times[0] = 0.0
+        np.cumsum(self.intervals, out=times[1:])
+        object.__setattr__(self, 'times', times)
+        object.__setattr__(self, 'slopes', slopes)
+        object.__setattr__(self, 'jerks', (a[1:] - a[:-1]) / h)
+        object.__setattr__(self, 'velocities', np.vstack([start, end]))
 
     @property
     def duration(self) -> float:
         """T in s: the last knot time (the end of the spline's domain)."""
         return float(self.times[-1])
-
-    @property
-    def slopes(self) -> np.ndarray:
-        """(q_{i+1} - q_i) / h_i, shape (n-1, N)."""
-        return np.diff(self.positions, axis=0) / self.intervals[:, None]
-
-    @property
-    def jerks(self) -> np.ndarray:
-        """Jerk on each interval (paper Eq. 10, the third derivative), shape (n-1, N)."""
-        return np.diff(self.accelerations, axis=0) / self.intervals[:, None]
-
-    @property
-    def velocities(self) -> np.ndarray:
-        """Knot velocities from paper Eq. 2 at each interval start, and the end, shape (n, N)."""
-        h = self.intervals[:, None]
-        a = self.accelerations
-        start = self.slopes - h * (2 * a[:-1] + a[1:]) / 6
-        end = self.slopes[-1] + h[-1] * (a[-2] + 2 * a[-1]) / 6
-        return np.vstack([start, end])
 
     def ppoly(self) -> PPoly:
         """
@@ -121,7 +124,7 @@ def _continuity_matrix(h):
 
     Row r is velocity continuity at knot i = r + 1 (paper Eq. 4, multiplied through by
     h_{i-1} + h_i), column r is the unknown acceleration A_{r+1}. Returned in the
-    ``solve_banded((1, 1), ...)`` layout, shape (3, n-2).
+    ``scipy.linalg.solve_banded((1, 1), ...)`` layout, shape (3, n-2).
     """
     m = h.size - 1
     h_prev, h_next = h[:-1], h[1:]
@@ -137,6 +140,14 @@ def _continuity_matrix(h):
     _add(banded, m - 1, m - 1, 6 * (1 / h[-1] + 1 / h[-2]) * beta_e)
     _add(banded, m - 2, m - 1, -6 / h[-2] * beta_e)
     return banded
+
+
+def _solve_tridiagonal(banded, rhs):
+    """Solve the system of :func:`_continuity_matrix` for right-hand sides of shape (n-2, k)."""
+    _, _, _, solution, info = dgtsv(banded[2, :-1], banded[1], banded[0, 1:], rhs)
+    if info != 0:
+        raise np.linalg.LinAlgError(f'continuity system is singular (LAPACK info {info})')
+    return solution
 
 
 def _add(banded, row, column, value):
@@ -190,7 +201,7 @@ def solve_spline(waypoints, intervals, boundary) -> KnotSpline:
 
     """
     h = np.asarray(intervals, dtype=float)
-    interior = solve_banded((1, 1), _continuity_matrix(h), _known_rhs(waypoints, h, boundary))
+    interior = _solve_tridiagonal(_continuity_matrix(h), _known_rhs(waypoints, h, boundary))
     accelerations = np.vstack([boundary.start_acceleration, interior, boundary.end_acceleration])
     positions = _positions(waypoints, interior, h, boundary)
     return KnotSpline(h, positions, accelerations)
@@ -248,7 +259,7 @@ def spline_sensitivity(spline: KnotSpline, boundary) -> SplineSensitivity:
                   + h[-1] * a[-2] / 3)
     dF[:, 0] -= G[:, 1, None] * dq1_dh0
     dF[:, -1] -= G[:, n - 2, None] * dq_last_dh
-    dz = -solve_banded((1, 1), _continuity_matrix(h), dF.reshape(m, -1)).reshape(m, n - 1, N)
+    dz = -_solve_tridiagonal(_continuity_matrix(h), dF.reshape(m, -1)).reshape(m, n - 1, N)
     d_accelerations = np.zeros((n, n - 1, N))
     d_accelerations[1:-1] = dz
     d_positions = np.zeros((n, n - 1, N))

@@ -59,6 +59,28 @@ class IntervalModel:
 
 
 @dataclass(frozen=True)
+class SolverOptions:
+    """
+    How SLSQP runs.
+
+    Attributes
+    ----------
+    max_iterations : int
+        Iteration cap of each SLSQP phase.
+    tolerance : float
+        SLSQP's ``ftol`` on the (scaled) objective.
+    finite_differences : bool
+        Ignore the exact gradients and let scipy difference the same model (the baseline
+        of the benchmark).
+
+    """
+
+    max_iterations: int = 200
+    tolerance: float = 1e-10
+    finite_differences: bool = False
+
+
+@dataclass(frozen=True)
 class SqpResult:
     """Outcome of one SLSQP run: the final iterate and how it ended."""
 
@@ -69,7 +91,7 @@ class SqpResult:
 
 
 def minimize_sqp(objective, x0, lower_bounds, inequality=None, equality=None,
-                 max_iterations=200, tolerance=1e-10) -> SqpResult:
+                 options: SolverOptions = SolverOptions()) -> SqpResult:
     """
     Minimise ``objective(x) -> (value, gradient)`` subject to rows >= 0 and == 0.
 
@@ -78,9 +100,16 @@ def minimize_sqp(objective, x0, lower_bounds, inequality=None, equality=None,
     constraints = []
     for kind, pair in (('ineq', inequality), ('eq', equality)):
         if pair is not None:
-            constraints.append({'type': kind, 'fun': pair[0], 'jac': pair[1]})
-    result = minimize(objective, np.asarray(x0, dtype=float), jac=True, method='SLSQP',
+            constraint = {'type': kind, 'fun': pair[0]}
+            if not options.finite_differences:
+                constraint['jac'] = pair[1]
+            constraints.append(constraint)
+    if options.finite_differences:
+        function, jac = (lambda x: objective(x)[0]), None
+    else:
+        function, jac = objective, True
+    result = minimize(function, np.asarray(x0, dtype=float), jac=jac, method='SLSQP',
                       bounds=Bounds(lower_bounds, np.inf), constraints=constraints,
-                      options={'maxiter': max_iterations, 'ftol': tolerance})
+                      options={'maxiter': options.max_iterations, 'ftol': options.tolerance})
     return SqpResult(np.asarray(result.x), bool(result.success), int(result.nit),
                      str(result.message))
