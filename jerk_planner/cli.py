@@ -24,8 +24,10 @@ import numpy as np
 
 from .core import paper_cases
 from .core.planner import plan as plan_problem
+from .core.poses import load_platform, load_pose_problem
 from .core.problem import LIMIT_NAMES, ProblemError
 from .core.problem_file import load_problem
+from .core.stewart import KinematicsError
 from .report import table
 from .resources import config_path
 
@@ -73,6 +75,11 @@ def _emit(plan, args, unit='unit'):
 
 def command_plan(args):
     return _emit(plan_problem(load_problem(args.problem)), args)
+
+
+def command_plan_poses(args):
+    problem = load_pose_problem(args.poses, load_platform(args.platform))
+    return _emit(plan_problem(problem), args, unit='m')
 
 
 def _case_a_rows(report):
@@ -143,6 +150,12 @@ def build_parser():
     plan.add_argument('problem', help='problem YAML (README, "Problem files")')
     _output_options(plan)
     plan.set_defaults(run=command_plan)
+    poses = commands.add_parser('plan-poses', help='plan a Cartesian path of platform poses')
+    poses.add_argument('poses', help='pose YAML (README, "Pose files")')
+    poses.add_argument('--platform', required=True, metavar='YAML',
+                       help='platform parameter file, e.g. config/stewart_platform.yaml')
+    _output_options(poses)
+    poses.set_defaults(run=command_plan_poses)
     paper = commands.add_parser('paper', help="the paper's Cases A and B against our results")
     paper.add_argument('--json', action='store_true')
     paper.add_argument('--out', metavar='DIR', help='write the plots here')
@@ -154,7 +167,7 @@ def main(argv=None):
     args = build_parser().parse_args(argv)
     try:
         return args.run(args)
-    except (ProblemError, CommandError, FileNotFoundError) as error:
+    except (ProblemError, KinematicsError, CommandError, FileNotFoundError) as error:
         print(f'jerk-planner {args.command}: error: {error}', file=sys.stderr)
         return 2
     except BrokenPipeError:
