@@ -42,13 +42,15 @@ from .objective import jerk_integral, jerk_integral_gradient
 from .problem import LIMIT_NAMES, Mode, Problem
 from .sampling import sample, sampled_peaks, Samples, within_limits
 from .spline import KnotSpline
-from .sqp import IntervalModel, minimize_sqp, SolverOptions
+from .sqp import IntervalModel, minimize_sqp, SolverOptions, SqpResult
 
 logger = logging.getLogger(__name__)
 
 #: The solver aims this fraction inside every limit, so that SLSQP's round-off on active
 #: rows never shows as a sample beyond the limit; verification is strict.
 SOLVER_MARGIN = 1e-7
+#: A limit row joins SLSQP's subproblem once its signed ratio reaches this share of its bound.
+ACTIVE_THRESHOLD = 0.5
 
 
 class PlanStatus(str, enum.Enum):
@@ -168,24 +170,89 @@ def uniform_intervals(problem: Problem, duration: float) -> np.ndarray:
     return np.full(problem.interval_count, duration / problem.interval_count)
 
 
-class _Rows:
-    """Limit rows 1 -+ ratio >= 0 in scaled variables x = h / scale."""
+class _LimitRows:
+    """
+    The limit rows bound(y) - signed ratio >= 0, over an active subset of them.
 
-    def __init__(self, model: IntervalModel, scale: float):
+    The variables are y = (h / scale, extra...). Every limit gives two signed rows,
+    +ratio and -ratio (paper Eq. 16-19, see :mod:`.constraints`). SLSQP's subproblem is
+    dense in the rows it is given, so it only gets the rows whose signed ratio has reached
+    ``ACTIVE_THRESHOLD`` of its bound somewhere along the solve; all rows are checked after
+    each solve (:func:`_solve_with_active_rows`).
+    """
+
+    def __init__(self, model: IntervalModel, scale: float, bound=None):
         self.model = model
         self.scale = scale
         self.limits = model.problem.limits
+        self.intervals = model.problem.interval_count
+        self.bound = bound or _unit_bound
+        self.active = np.zeros(0, dtype=int)
 
-    def values(self, x):
-        ratios = limit_ratios(self.model.spline(x * self.scale), self.limits)
+    def _signed(self, y):
+        ratios = limit_ratios(self.model.spline(y[:self.intervals] * self.scale), self.limits)
         ratios /= 1 - SOLVER_MARGIN
-        return np.concatenate([1 - ratios, 1 + ratios])
+        return np.concatenate([ratios, -ratios])
 
-    def jacobian(self, x):
-        spline, sensitivity = self.model.sensitivity(x * self.scale)
+    def _bounds(self, y, row_count):
+        values, derivatives = self.bound(y, row_count)
+        return np.concatenate([values, values]), np.vstack([derivatives, derivatives])
+
+    def activate(self, y) -> bool:
+        """Add the rows near activity at y; return whether any was added."""
+        signed = self._signed(y)
+        bounds, _ = self._bounds(y, signed.size // 2)
+        near = np.flatnonzero(signed >= ACTIVE_THRESHOLD * bounds)
+        merged = np.union1d(self.active, near)
+        added = merged.size > self.active.size
+        self.active = merged
+        return added
+
+    def violated(self, y) -> bool:
+        """Whether any row, active or not, is violated at y."""
+        signed = self._signed(y)
+        return bool(np.any(signed > self._bounds(y, signed.size // 2)[0]))
+
+    def values(self, y):
+        signed = self._signed(y)
+        bounds, _ = self._bounds(y, signed.size // 2)
+        return bounds[self.active] - signed[self.active]
+
+    def jacobian(self, y):
+        spline, sensitivity = self.model.sensitivity(y[:self.intervals] * self.scale)
         d = limit_ratio_jacobian(spline, sensitivity, self.limits) * (
             self.scale / (1 - SOLVER_MARGIN))
-        return np.vstack([-d, d])
+        full = np.zeros((2 * d.shape[0], y.size))
+        full[:d.shape[0], :self.intervals] = d
+        full[d.shape[0]:, :self.intervals] = -d
+        _, d_bounds = self._bounds(y, d.shape[0])
+        return d_bounds[self.active] - full[self.active]
+
+    def inequality(self):
+        """Return the (values, jacobian) pair for SLSQP, or None while no row is active."""
+        return (self.values, self.jacobian) if self.active.size else None
+
+
+def _unit_bound(y, row_count):
+    return np.ones(row_count), np.zeros((row_count, y.size))
+
+
+def _solve_with_active_rows(rows: _LimitRows, solve, y0, options):
+    """
+    Run ``solve(y0, inequality)`` on the active rows until no row is violated.
+
+    Each round adds the rows that came near activity at the last solution and restarts
+    from it; the result's iteration count covers every round.
+    """
+    rows.activate(y0)
+    iterations = 0
+    for _ in range(options.activation_rounds):
+        result = solve(y0, rows.inequality())
+        iterations += result.iterations
+        if not rows.violated(result.x) or not rows.activate(result.x):
+            break
+        y0 = result.x
+    return SqpResult(result.x, result.converged, iterations, result.message)
 
 
 def _evaluate_peaks(spline: KnotSpline, problem: Problem) -> Peaks:
@@ -194,6 +261,12 @@ def _evaluate_peaks(spline: KnotSpline, problem: Problem) -> Peaks:
 
 def _exactly_feasible(spline: KnotSpline, problem: Problem) -> bool:
     return within_limits(exact_peaks(spline, problem.limits))
+
+
+def _total_time_constraint(intervals, extra=0):
+    """Return the constraint sum h / scale = 1 for variables (h / scale, extra...)."""
+    row = np.concatenate([np.ones(intervals), np.zeros(extra)])[None, :]
+    return (lambda y: np.array([y[:intervals].sum() - 1.0]), lambda y: row)
 
 
 def _solve_jerk_at_time(model, duration, h0, options):
@@ -207,10 +280,12 @@ def _solve_jerk_at_time(model, duration, h0, options):
         return (jerk_integral(spline) / reference,
                 jerk_integral_gradient(spline, sensitivity) * scale / reference)
 
-    rows = _Rows(model, scale)
-    total = (lambda x: np.array([x.sum() - 1.0]), lambda x: np.ones((1, x.size)))
-    return minimize_sqp(objective, h0 / scale, np.full(h0.size, problem.min_interval / scale),
-                        (rows.values, rows.jacobian), total, options)
+    lower = np.full(h0.size, problem.min_interval / scale)
+    total = _total_time_constraint(h0.size)
+    return _solve_with_active_rows(
+        _LimitRows(model, scale),
+        lambda y0, rows: minimize_sqp(objective, y0, lower, rows, total, options),
+        h0 / scale, options)
 
 
 def _solve_minimax_ratio(model, duration, h0, options):
@@ -224,22 +299,18 @@ def _solve_minimax_ratio(model, duration, h0, options):
         gradient[-1] = 1.0
         return y[-1], gradient
 
-    def values(y):
-        ratios = limit_ratios(model.spline(y[:-1] * scale), problem.limits)
-        return np.concatenate([y[-1] - ratios, y[-1] + ratios])
-
-    def jacobian(y):
-        spline, sensitivity = model.sensitivity(y[:-1] * scale)
-        d = limit_ratio_jacobian(spline, sensitivity, problem.limits) * scale
-        ones = np.ones((d.shape[0], 1))
-        return np.vstack([np.hstack([-d, ones]), np.hstack([d, ones])])
+    def bound(y, row_count):
+        derivative = np.zeros((row_count, y.size))
+        derivative[:, -1] = 1.0
+        return np.full(row_count, y[-1]), derivative
 
     start_ratio = np.max(np.abs(limit_ratios(model.spline(h0), problem.limits)))
-    total = (lambda y: np.array([y[:-1].sum() - 1.0]),
-             lambda y: np.concatenate([np.ones(k), [0.0]])[None, :])
     lower = np.concatenate([np.full(k, problem.min_interval / scale), [0.0]])
-    y0 = np.concatenate([h0 / scale, [start_ratio]])
-    return minimize_sqp(objective, y0, lower, (values, jacobian), total, options)
+    total = _total_time_constraint(k, extra=1)
+    return _solve_with_active_rows(
+        _LimitRows(model, scale, bound),
+        lambda y0, rows: minimize_sqp(objective, y0, lower, rows, total, options),
+        np.concatenate([h0 / scale, [start_ratio]]), options)
 
 
 def _feasible_start(model):
@@ -252,9 +323,7 @@ def _feasible_start(model):
     """
     problem = model.problem
     shape = proportional_intervals(problem)
-    ratios = exact_peaks(model.spline(shape), problem.limits).ratios.max(axis=1)
-    duration = max(ratios[0], np.sqrt(ratios[1]), np.cbrt(ratios[2]),
-                   problem.min_interval / shape.min()) * (1 + 1e-9)
+    duration = _scaled_minimum_time(model, shape) * (1 + 1e-9)
     for _ in range(80):
         if _exactly_feasible(model.spline(shape * duration), problem):
             return shape * duration
@@ -282,8 +351,7 @@ def _solve_min_time_at_rest(model, options):
     shape = proportional_intervals(problem)
     reference = _scaled_minimum_time(model, shape)
     k = shape.size
-    limits = problem.limits
-    powers = None
+    powers = _ratio_powers(problem)
     best = {'time': reference, 'shape': shape}
 
     def keep_best(x):
@@ -294,43 +362,42 @@ def _solve_min_time_at_rest(model, options):
                 best.update(time=time_needed, shape=x)
 
     def objective(y):
+        keep_best(y[:-1])
         gradient = np.zeros(k + 1)
         gradient[-1] = 1.0
         return y[-1], gradient
 
-    def values(y):
-        nonlocal powers
-        x, u = y[:-1], y[-1]
-        spline = model.spline(x * reference)
-        ratios = limit_ratios(spline, limits)
-        if powers is None:
-            powers = _ratio_powers(spline)
-        keep_best(x)
-        bound = u**powers
-        return np.concatenate([bound - ratios, bound + ratios,
-                               u * reference * x / problem.min_interval - 1])
+    def bound(y, row_count):
+        u = y[-1]
+        derivative = np.zeros((row_count, y.size))
+        derivative[:, -1] = powers * u**(powers - 1)
+        return u**powers, derivative
 
-    def jacobian(y):
-        x, u = y[:-1], y[-1]
-        spline, sensitivity = model.sensitivity(x * reference)
-        d = limit_ratio_jacobian(spline, sensitivity, limits) * reference
-        d_bound = (powers * u**(powers - 1))[:, None]
-        interval_rows = np.hstack([np.diag(np.full(k, u * reference / problem.min_interval)),
-                                   (reference * x / problem.min_interval)[:, None]])
-        return np.vstack([np.hstack([-d, d_bound]), np.hstack([d, d_bound]), interval_rows])
+    def interval_values(y):
+        return y[-1] * reference * y[:-1] / problem.min_interval - 1
 
-    total = (lambda y: np.array([y[:-1].sum() - 1.0]),
-             lambda y: np.concatenate([np.ones(k), [0.0]])[None, :])
-    lower = np.concatenate([np.full(k, 1e-9), [1e-9]])
-    result = minimize_sqp(objective, np.concatenate([shape, [1.0]]), lower,
-                          (values, jacobian), total, options)
+    def interval_jacobian(y):
+        scale = reference / problem.min_interval
+        return np.hstack([np.diag(np.full(k, y[-1] * scale)), (scale * y[:-1])[:, None]])
+
+    def solve(y0, rows):
+        if rows is None:
+            inequality = (interval_values, interval_jacobian)
+        else:
+            inequality = (lambda y: np.concatenate([rows[0](y), interval_values(y)]),
+                          lambda y: np.vstack([rows[1](y), interval_jacobian(y)]))
+        return minimize_sqp(objective, y0, np.full(k + 1, 1e-9), inequality,
+                            _total_time_constraint(k, extra=1), options)
+
+    result = _solve_with_active_rows(_LimitRows(model, reference, bound), solve,
+                                     np.concatenate([shape, [1.0]]), options)
     keep_best(result.x[:-1])
     return best['shape'] * best['time'] * (1 + 1e-9), result
 
 
-def _ratio_powers(spline):
+def _ratio_powers(problem):
     """Return the time-scaling power (1, 2 or 3) of every row of :func:`limit_ratios`."""
-    n, N = spline.positions.shape
+    n, N = problem.knot_count, problem.joint_count
     counts = (n - 2, n - 1, n - 2, n - 1)
     return np.concatenate([np.full(c * N, p) for c, p in zip(counts, (1, 1, 2, 3))])
 
@@ -346,9 +413,11 @@ def _solve_min_time(model, options):
     def objective(x):
         return x.sum(), np.ones(x.size)
 
-    rows = _Rows(model, scale)
-    result = minimize_sqp(objective, h0 / scale, np.full(h0.size, problem.min_interval / scale),
-                          (rows.values, rows.jacobian), None, options)
+    lower = np.full(h0.size, problem.min_interval / scale)
+    result = _solve_with_active_rows(
+        _LimitRows(model, scale),
+        lambda y0, rows: minimize_sqp(objective, y0, lower, rows, None, options),
+        h0 / scale, options)
     h = result.x * scale
     if not _exactly_feasible(model.spline(h), problem):
         h = h0
@@ -379,8 +448,7 @@ def _solve_time_jerk(model, options):
     h0 = _feasible_start(model) * 1.5
     scale = h0.sum()
     weights = problem.weights
-    spline0 = model.spline(h0)
-    reference = weights.time * h0.sum() + weights.jerk * jerk_integral(spline0)
+    reference = weights.time * h0.sum() + weights.jerk * jerk_integral(model.spline(h0))
 
     def objective(x):
         spline, sensitivity = model.sensitivity(x * scale)
@@ -388,9 +456,11 @@ def _solve_time_jerk(model, options):
         gradient = (weights.time + weights.jerk * jerk_integral_gradient(spline, sensitivity))
         return value / reference, gradient * scale / reference
 
-    rows = _Rows(model, scale)
-    result = minimize_sqp(objective, h0 / scale, np.full(h0.size, problem.min_interval / scale),
-                          (rows.values, rows.jacobian), None, options)
+    lower = np.full(h0.size, problem.min_interval / scale)
+    result = _solve_with_active_rows(
+        _LimitRows(model, scale),
+        lambda y0, rows: minimize_sqp(objective, y0, lower, rows, None, options),
+        h0 / scale, options)
     return result.x * scale, result
 
 

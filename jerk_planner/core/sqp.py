@@ -72,12 +72,15 @@ class SolverOptions:
     finite_differences : bool
         Ignore the exact gradients and let scipy difference the same model (the baseline
         of the benchmark).
+    activation_rounds : int
+        How often a solve may restart with the limit rows that became near-active.
 
     """
 
     max_iterations: int = 200
     tolerance: float = 1e-10
     finite_differences: bool = False
+    activation_rounds: int = 8
 
 
 @dataclass(frozen=True)
