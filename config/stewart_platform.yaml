@@ -7,7 +7,11 @@
 # electric actuators with +-0.10 m of stroke. The paper's Table V strokes (a few mm) are
 # well inside the range; its 10 deg roll experiment needs about +-36 mm of stroke and keeps
 # the inverse Jacobian's condition number below 2.7 (limit 100).
-# Limits are the paper's Table IV in SI: 0.385 m/s, 3 m/s^2, 4 m/s^3 per actuator.
+# Limits per actuator: the paper's Table IV velocity and acceleration in SI (0.385 m/s,
+# 3 m/s^2), and a jerk limit of 40 m/s^3. Table IV's 4 m/s^3 cannot take the platform from
+# rest into the paper's own 0.5 Hz roll experiment within its first instruction cycles
+# (`jerk-planner plan-poses` reports the minimum feasible T); see README.
+# Requests with more than part_size gaps are planned in parts (paper Eq. 11-12).
 jerk_planner:
   ros__parameters:
     joint_names: [leg_1, leg_2, leg_3, leg_4, leg_5, leg_6]
@@ -16,10 +20,11 @@ jerk_planner:
     mode: fixed_time
     execution_time: 4.0
     on_infeasible: extend_time
+    part_size: 4
     limits:
       velocity: [0.385, 0.385, 0.385, 0.385, 0.385, 0.385]
       acceleration: [3.0, 3.0, 3.0, 3.0, 3.0, 3.0]
-      jerk: [4.0, 4.0, 4.0, 4.0, 4.0, 4.0]
+      jerk: [40.0, 40.0, 40.0, 40.0, 40.0, 40.0]
     platform:
       base_radius: 0.35
       platform_radius: 0.25

@@ -80,6 +80,9 @@ class Plan:
         Wall time of :func:`plan`.
     message : str
         One human-readable line.
+    virtual_knots : tuple of int
+        Indices of the virtual knots in ``spline`` (2nd and second-last; more when the
+        path was planned in parts).
     min_feasible_time : float or None
         The smallest T (s) at which the limits hold, where it was computed.
     best_ratio : float or None
@@ -98,6 +101,11 @@ class Plan:
     message: str
     min_feasible_time: float | None = None
     best_ratio: float | None = None
+    virtual_knots: tuple = ()
+
+    def __post_init__(self):
+        if not self.virtual_knots:
+            object.__setattr__(self, 'virtual_knots', (1, self.spline.intervals.size - 1))
 
     @property
     def feasible(self) -> bool:
@@ -113,8 +121,13 @@ class Plan:
 
     @property
     def virtual_points(self) -> np.ndarray:
-        """Positions of the two virtual knots, shape (N, 2)."""
-        return self.spline.positions[[1, -2]].T
+        """Positions of the virtual knots, shape (N, 2) (more columns for a plan in parts)."""
+        return self.spline.positions[list(self.virtual_knots)].T
+
+    @property
+    def real_knots(self) -> np.ndarray:
+        """Indices of the knots that are the request's via points."""
+        return np.setdiff1d(np.arange(self.spline.times.size), self.virtual_knots)
 
     def samples(self) -> Samples:
         return sample(self.spline, self.problem.servo_period)

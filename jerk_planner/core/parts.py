@@ -1,0 +1,163 @@
+# Copyright 2026 jerk_planner developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Planning a long path in parts (the paper's M-part scheme, Eq. 11-12).
+
+The path's via points are cut into parts of at most ``part_size`` gaps that share their
+end points; each part is a small jerk-optimal problem of its own, solved in turn, and the
+parts join with equal position, velocity and acceleration, so the whole trajectory stays
+C2. Each part keeps its nominal duration, so the path keeps its timing at every junction.
+
+A part whose limits cannot hold in its nominal time absorbs the next part, and so on
+until it can; at the end of the path, it absorbs the parts before it instead. Only the
+junctions inside a merged part lose their timing.
+
+The junction velocity and acceleration are the paper's Eq. 11-12 boundary conditions. As
+printed those are inconsistent (the middle line of Eq. 11 assigns v_n^1 for every part,
+and Eq. 12 divides a velocity change by the whole T): here they are the velocity and
+acceleration, at the junction's nominal time, of the clamped cubic spline through all via
+points at their nominal times (with the path's own end velocities), capped at 99 % of each
+limit. That is an estimate, so the result is a feasible but not the jointly optimal plan;
+its objective gap to the whole-path optimum is measured in the tests.
+"""
+
+import dataclasses
+import time
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+
+from .planner import Plan, plan, PlanStatus, proportional_intervals
+from .problem import Boundary, Mode, Problem, ProblemError
+from .spline import KnotSpline
+from .sqp import SolverOptions
+
+
+def nominal_times(problem: Problem, duration: float) -> np.ndarray:
+    """Share T out over the via points as in paper Eq. 20: their times, shape (m,)."""
+    shares = proportional_intervals(problem, duration)
+    gaps = np.concatenate([[shares[0] + shares[1]], shares[2:-2], [shares[-2] + shares[-1]]])
+    if problem.waypoints.shape[0] == 2:
+        gaps = np.array([duration])
+    return np.concatenate([[0.0], np.cumsum(gaps)])
+
+
+def part_bounds(point_count: int, part_size: int):
+    """(first, last) via-point index of every part; consecutive parts share a point."""
+    ends = list(range(0, point_count - 1, part_size)) + [point_count - 1]
+    return list(zip(ends[:-1], ends[1:]))
+
+
+def _junction_states(problem, times):
+    """Velocity and acceleration at every via point from the clamped spline, capped."""
+    boundary = problem.boundary
+    spline = CubicSpline(times, problem.waypoints,
+                         bc_type=((1, boundary.start_velocity), (1, boundary.end_velocity)))
+    cap = 0.99
+    velocity = np.clip(spline(times, 1), -cap * problem.limits.velocity,
+                       cap * problem.limits.velocity)
+    acceleration = np.clip(spline(times, 2), -cap * problem.limits.acceleration,
+                           cap * problem.limits.acceleration)
+    velocity[0], acceleration[0] = boundary.start_velocity, boundary.start_acceleration
+    velocity[-1], acceleration[-1] = boundary.end_velocity, boundary.end_acceleration
+    return velocity, acceleration
+
+
+def plan_in_parts(problem: Problem, part_size: int, times=None,
+                  options: SolverOptions = SolverOptions()) -> Plan:
+    """
+    Plan a fixed-time path part by part (paper Eq. 11-12, see the module notes).
+
+    Parameters
+    ----------
+    problem : Problem
+        A ``fixed_time`` problem.
+    part_size : int
+        Gaps per part, >= 1; a path with no more gaps is planned whole.
+    times : ndarray, shape (m,), optional
+        Nominal via-point times in s from 0 to T; by default T shared out as in Eq. 20.
+    options : SolverOptions
+        Passed to each part's solve.
+
+    Returns
+    -------
+    Plan
+        ``OK`` when every part is feasible; otherwise the status of the part that stayed
+        infeasible up to the end of the path, with its message naming its via points.
+
+    """
+    if problem.mode is not Mode.FIXED_TIME:
+        raise ProblemError('part_size: planning in parts needs mode fixed_time')
+    if part_size < 1:
+        raise ProblemError(f'part_size: must be >= 1, got {part_size}')
+    started = time.perf_counter()
+    duration = float(problem.execution_time)
+    times = nominal_times(problem, duration) if times is None else np.asarray(times, float)
+    velocity, acceleration = _junction_states(problem, times)
+    junctions = [first for first, _ in part_bounds(problem.waypoints.shape[0], part_size)]
+    junctions.append(problem.waypoints.shape[0] - 1)
+    end = len(junctions) - 1
+
+    def solve(first_index, last_index):
+        first, last = junctions[first_index], junctions[last_index]
+        boundary = Boundary(velocity[first], acceleration[first], velocity[last],
+                            acceleration[last])
+        part = dataclasses.replace(problem, waypoints=problem.waypoints[first:last + 1],
+                                   boundary=boundary,
+                                   execution_time=float(times[last] - times[first]))
+        return plan(part, options=options)
+
+    parts = []
+    starts = []
+    first_index = 0
+    while first_index < end:
+        last_index = first_index + 1
+        result = solve(first_index, last_index)
+        while not result.feasible and last_index < end:
+            last_index += 1
+            result = solve(first_index, last_index)
+        while not result.feasible and parts:
+            parts.pop()
+            first_index = starts.pop()
+            result = solve(first_index, end)
+        if not result.feasible:
+            return dataclasses.replace(
+                result, problem=problem, solve_time_s=time.perf_counter() - started,
+                message=f'via points {junctions[first_index]}-{junctions[last_index]}: '
+                        f'{result.message}')
+        parts.append(result)
+        starts.append(first_index)
+        first_index = last_index
+    return _joined(problem, parts, started)
+
+
+def _joined(problem, parts, started):
+    """One plan from consecutive part plans that share their junction knots."""
+    offsets = np.cumsum([0] + [p.spline.times.size - 1 for p in parts[:-1]])
+    spline = KnotSpline(np.concatenate([p.intervals for p in parts]),
+                        np.vstack([parts[0].spline.positions[:1]]
+                                  + [p.spline.positions[1:] for p in parts]),
+                        np.vstack([parts[0].spline.accelerations[:1]]
+                                  + [p.spline.accelerations[1:] for p in parts]))
+    virtual = tuple(int(o + k) for o, p in zip(offsets, parts) for k in p.virtual_knots)
+    peaks = np.max([p.peaks.values for p in parts], axis=0)
+    ratios = peaks / problem.limits.as_rows()
+    worst = ratios.max(axis=1)
+    message = (f'fixed_time T={spline.duration:g} s in {len(parts)} parts, peak ratios '
+               f'v {worst[0]:.3f}, a {worst[1]:.3f}, j {worst[2]:.3f}')
+    return Plan(problem, PlanStatus.OK, spline, sum(p.objective for p in parts),
+                dataclasses.replace(parts[0].peaks, values=peaks, ratios=ratios),
+                sum(p.iterations for p in parts), time.perf_counter() - started, message,
+                virtual_knots=virtual)
