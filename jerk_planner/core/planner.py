@@ -126,7 +126,7 @@ class Plan:
 
     @property
     def real_knots(self) -> np.ndarray:
-        """Indices of the knots that are the request's via points."""
+        """Return the indices of the knots that are the request's via points."""
         return np.setdiff1d(np.arange(self.spline.times.size), self.virtual_knots)
 
     def samples(self) -> Samples:
@@ -358,14 +358,30 @@ def _solve_min_time_at_rest(model, options):
     Scaling every interval by c scales velocity by 1/c, acceleration by 1/c^2 and jerk by
     1/c^3 (the virtual positions do not change), so with h = T x, sum x = 1, the limits
     read u^k >= ratio_k(T0 x) for k = 1, 2, 3 with T = u T0. Every iterate's shape maps to
-    a feasible T by scaling, and the best one seen is kept.
+    a feasible T by scaling, and the best one seen is kept. The problem is not convex, so
+    it starts from three shapes: proportional (Eq. 20), uniform, and the jerk-optimal
+    shape at the proportional shape's feasible time.
     """
     problem = model.problem
-    shape = proportional_intervals(problem)
+    proportional = proportional_intervals(problem)
+    best = {'time': _scaled_minimum_time(model, proportional), 'shape': proportional}
+    jerk_optimal = _solve_jerk_at_time(model, best['time'] * (1 + 1e-6),
+                                       proportional * best['time'], options).x
+    iterations = 0
+    for shape in (proportional, np.full(proportional.size, 1 / proportional.size),
+                  jerk_optimal / jerk_optimal.sum()):
+        result = _minimax_shape(model, shape, best, options)
+        iterations += result.iterations
+    return (best['shape'] * best['time'] * (1 + 1e-9),
+            SqpResult(result.x, result.converged, iterations, result.message))
+
+
+def _minimax_shape(model, shape, best, options):
+    """One start of :func:`_solve_min_time_at_rest`; updates ``best`` in place."""
+    problem = model.problem
     reference = _scaled_minimum_time(model, shape)
     k = shape.size
     powers = _ratio_powers(problem)
-    best = {'time': reference, 'shape': shape}
 
     def keep_best(x):
         if np.all(x > 0):
@@ -405,7 +421,7 @@ def _solve_min_time_at_rest(model, options):
     result = _solve_with_active_rows(_LimitRows(model, reference, bound), solve,
                                      np.concatenate([shape, [1.0]]), options)
     keep_best(result.x[:-1])
-    return best['shape'] * best['time'] * (1 + 1e-9), result
+    return result
 
 
 def _ratio_powers(problem):
@@ -416,14 +432,25 @@ def _ratio_powers(problem):
 
 
 def _solve_min_time(model, options):
-    """Phase: minimise T = sum h subject to the limits, from a feasible start."""
+    """
+    Phase: minimise T = sum h subject to the limits, from a feasible start.
+
+    Without rest at both ends, time scaling is not exact and SLSQP works on h directly;
+    the shortest feasible iterate it evaluates is kept, so the result is never longer than
+    the feasible start.
+    """
     problem = model.problem
     if problem.boundary.is_at_rest:
         return _solve_min_time_at_rest(model, options)
     h0 = _feasible_start(model)
     scale = h0.sum()
+    best = {'intervals': h0}
 
     def objective(x):
+        h = x * scale
+        if h.sum() < best['intervals'].sum() and np.all(h >= problem.min_interval) and (
+                _exactly_feasible(model.spline(h), problem)):
+            best['intervals'] = h
         return x.sum(), np.ones(x.size)
 
     lower = np.full(h0.size, problem.min_interval / scale)
@@ -431,10 +458,8 @@ def _solve_min_time(model, options):
         _LimitRows(model, scale),
         lambda y0, rows: minimize_sqp(objective, y0, lower, rows, None, options),
         h0 / scale, options)
-    h = result.x * scale
-    if not _exactly_feasible(model.spline(h), problem):
-        h = h0
-    return h, result
+    objective(result.x)
+    return best['intervals'], result
 
 
 def _round_up_to_period(model, intervals):
