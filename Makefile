@@ -21,6 +21,7 @@ $(STAMP): setup.py setup.cfg package.xml
 
 demo: venv
 	$(BIN)/jerk-planner paper --out runs/paper
+	$(BIN)/jerk-planner demo --out runs/demo
 
 test: venv
 	$(BIN)/python -m pytest -q

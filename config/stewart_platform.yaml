@@ -21,6 +21,7 @@ jerk_planner:
     execution_time: 4.0
     on_infeasible: extend_time
     part_size: 4
+    instruction_cycle: 0.02   # the paper's 20 ms between poses of a PoseArray
     limits:
       velocity: [0.385, 0.385, 0.385, 0.385, 0.385, 0.385]
       acceleration: [3.0, 3.0, 3.0, 3.0, 3.0, 3.0]

@@ -22,6 +22,7 @@ import sys
 
 import numpy as np
 
+from .bag import BagError
 from .core import paper_cases
 from .core.planner import plan as plan_problem
 from .core.poses import load_platform, load_pose_problem
@@ -80,6 +81,30 @@ def command_plan(args):
 def command_plan_poses(args):
     problem = load_pose_problem(args.poses, load_platform(args.platform))
     return _emit(plan_problem(problem), args, unit='m')
+
+
+def command_demo(args):
+    from . import demo
+    return demo.main(args.out)
+
+
+def command_analyze(args):
+    from .bag_analysis import analyze_bag, comparison_text, dump_json
+    geometry = load_platform(args.platform)
+    analyses = [analyze_bag(args.bag, geometry)]
+    if args.compare:
+        analyses.append(analyze_bag(args.compare, geometry))
+    if args.plot:
+        from .plotting import plot_analysis
+        plot_analysis(analyses, args.plot)
+    if args.json:
+        print(dump_json(analyses))
+    else:
+        for analysis in analyses:
+            print(analysis.text())
+        if len(analyses) == 2:
+            print(comparison_text(*analyses))
+    return 0
 
 
 def _case_a_rows(report):
@@ -160,6 +185,17 @@ def build_parser():
     paper.add_argument('--json', action='store_true')
     paper.add_argument('--out', metavar='DIR', help='write the plots here')
     paper.set_defaults(run=command_paper)
+    demo = commands.add_parser('demo', help='the planner and mock servo nodes end to end')
+    demo.add_argument('--out', default='runs/demo', help='folder for the run (default runs/demo)')
+    demo.set_defaults(run=command_demo)
+    analyze = commands.add_parser('analyze', help='tracking error and peaks of a servo bag')
+    analyze.add_argument('bag', help='bag directory or .mcap file')
+    analyze.add_argument('--compare', metavar='BAG', help='a second bag, side by side')
+    analyze.add_argument('--plot', metavar='PNG', help='write a multi-panel plot')
+    analyze.add_argument('--json', action='store_true', help='print one JSON object')
+    analyze.add_argument('--platform', default=str(config_path('stewart_platform.yaml')),
+                         metavar='YAML', help='platform geometry for the pose error')
+    analyze.set_defaults(run=command_analyze)
     return parser
 
 
@@ -167,7 +203,7 @@ def main(argv=None):
     args = build_parser().parse_args(argv)
     try:
         return args.run(args)
-    except (ProblemError, KinematicsError, CommandError, FileNotFoundError) as error:
+    except (ProblemError, KinematicsError, CommandError, FileNotFoundError, BagError) as error:
         print(f'jerk-planner {args.command}: error: {error}', file=sys.stderr)
         return 2
     except BrokenPipeError:

@@ -60,3 +60,34 @@ def plot_plan(plan, path, title: str = '', unit: str = 'unit') -> Path:
     figure.savefig(path, dpi=110)
     plt.close(figure)
     return path
+
+
+def plot_analysis(analyses, path) -> Path:
+    """Command and actual per actuator, tracking error, jerk and roll error over time."""
+    plt = _pyplot()
+    figure, axes = plt.subplots(4, 1, sharex=True, figsize=(10, 11))
+    for index, analysis in enumerate(analyses):
+        run, report = analysis.run, analysis.report
+        style = '-' if index == 0 else '--'
+        label = run.path.parent.name or run.path.name
+        axes[0].plot(run.times, run.commanded_positions * 1e3, style, linewidth=0.9)
+        axes[0].plot(run.times, run.actual_positions * 1e3, ':', linewidth=0.9)
+        axes[1].plot(run.times, report.errors * 1e3, style, linewidth=0.8)
+        axes[2].plot(run.times, report.jerks, style, linewidth=0.8)
+        if report.pose is not None:
+            axes[3].plot(run.times, report.pose.roll_error_deg, style, linewidth=0.9,
+                         label=label)
+    axes[0].set_ylabel('stroke, command (solid)\nand actual (dotted) [mm]')
+    axes[1].set_ylabel('tracking error [mm]')
+    axes[2].set_ylabel('command jerk [m/s³]')
+    axes[3].set_ylabel('roll error [deg]')
+    axes[3].legend(fontsize='small')
+    axes[-1].set_xlabel('time since the first sample [s]')
+    for axis in axes:
+        axis.grid(True, alpha=0.3)
+    figure.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+    return path

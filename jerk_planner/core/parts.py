@@ -34,6 +34,7 @@ its objective gap to the whole-path optimum is measured in the tests.
 """
 
 import dataclasses
+from dataclasses import replace
 import time
 
 import numpy as np
@@ -117,7 +118,7 @@ def plan_in_parts(problem: Problem, part_size: int, times=None,
         part = dataclasses.replace(problem, waypoints=problem.waypoints[first:last + 1],
                                    boundary=boundary,
                                    execution_time=float(times[last] - times[first]))
-        return plan(part, options=options)
+        return plan(part, options=replace(options, diagnose_infeasible=False))
 
     parts = []
     starts = []

@@ -332,7 +332,8 @@ def _feasible_start(model):
 
     For rest-to-rest motion, scaling all intervals by c scales velocity by 1/c,
     acceleration by 1/c^2 and jerk by 1/c^3, so the first guess is exact; otherwise the
-    time is stretched until the limits hold.
+    time is stretched until the limits hold. None when stretching does not help (end
+    velocities that no stretch can reconcile with the via points).
     """
     problem = model.problem
     shape = proportional_intervals(problem)
@@ -341,7 +342,7 @@ def _feasible_start(model):
         if _exactly_feasible(model.spline(shape * duration), problem):
             return shape * duration
         duration *= 1.25
-    raise RuntimeError('no feasible execution time found by time scaling')
+    return None
 
 
 def _scaled_minimum_time(model, shape):
@@ -443,6 +444,8 @@ def _solve_min_time(model, options):
     if problem.boundary.is_at_rest:
         return _solve_min_time_at_rest(model, options)
     h0 = _feasible_start(model)
+    if h0 is None:
+        return None, None
     scale = h0.sum()
     best = {'intervals': h0}
 
@@ -474,16 +477,19 @@ def _round_up_to_period(model, intervals):
 
 
 def minimum_feasible_time(problem: Problem,
-                          options: SolverOptions = SolverOptions()) -> float:
+                          options: SolverOptions = SolverOptions()) -> float | None:
     """Return the smallest total time (s) at which every limit holds (SLSQP, local)."""
     h, _ = _solve_min_time(IntervalModel(problem), options)
-    return float(h.sum())
+    return None if h is None else float(h.sum())
 
 
 def _solve_time_jerk(model, options):
     """Phase: minimise k_T T + k_J * jerk integral subject to the limits."""
     problem = model.problem
-    h0 = _feasible_start(model) * 1.5
+    h0 = _feasible_start(model)
+    if h0 is None:
+        return None, None
+    h0 = h0 * 1.5
     scale = h0.sum()
     weights = problem.weights
     reference = weights.time * h0.sum() + weights.jerk * jerk_integral(model.spline(h0))
@@ -541,13 +547,14 @@ def _infeasible_fixed_time(model, duration, h0, iterations, started, options):
                        f'fixed_time T={duration:g} s (least-peak intervals), '
                        f'{_describe_peaks(ratios)}')
     t_min = minimum_feasible_time(problem, options)
+    minimum = 'unknown' if t_min is None else f'{t_min:.6g} s'
     kind = LIMIT_NAMES.index(limit)
     peak = ratios.values[kind, joint]
     limit_value = problem.limits.as_rows()[kind, joint]
     message = (f'infeasible at T={duration:g} s: the {limit} limit of '
                f'{problem.joint_names[joint]} cannot be met, the smallest achievable peak is '
                f'{ratio:.3f} x the limit ({peak:.6g} > {limit_value:.6g}); '
-               f'minimum feasible T = {t_min:.6g} s')
+               f'minimum feasible T = {minimum}')
     return _finish(problem, spline, PlanStatus.INFEASIBLE, iterations, started, message,
                    min_feasible_time=t_min, best_ratio=ratio)
 
@@ -591,10 +598,17 @@ def plan(problem: Problem, initial_intervals=None,
             return _finish(problem, spline, PlanStatus.OK, result.iterations, started,
                            f'fixed_time T={duration:g} s, '
                            f'{_describe_peaks(exact_peaks(spline, problem.limits))}')
+        if not options.diagnose_infeasible:
+            limit, joint, ratio = exact_peaks(spline, problem.limits).worst()
+            return _finish(problem, spline, PlanStatus.INFEASIBLE, result.iterations, started,
+                           f'infeasible at T={duration:g} s: the {limit} limit of '
+                           f'{problem.joint_names[joint]} reaches {ratio:.3f} x its limit')
         return _infeasible_fixed_time(model, duration, h0, result.iterations, started,
                                       options)
     if problem.mode is Mode.MIN_TIME:
         h, result = _solve_min_time(model, options)
+        if h is None:
+            return _no_feasible_time(model, started)
         h = _round_up_to_period(model, h)
         spline = model.spline(h)
         return _finish(problem, spline, PlanStatus.OK, result.iterations, started,
@@ -602,12 +616,21 @@ def plan(problem: Problem, initial_intervals=None,
                        f'{_describe_peaks(exact_peaks(spline, problem.limits))}',
                        min_feasible_time=float(h.sum()))
     h, result = _solve_time_jerk(model, options)
+    if h is None:
+        return _no_feasible_time(model, started)
     spline = model.spline(h)
     status = PlanStatus.OK if _exactly_feasible(spline, problem) else PlanStatus.NOT_CONVERGED
     return _finish(problem, spline, status, result.iterations, started,
                    f'time_jerk T={h.sum():.6g} s (weights time {problem.weights.time:g}, '
                    f'jerk {problem.weights.jerk:g}), '
                    f'{_describe_peaks(exact_peaks(spline, problem.limits))}')
+
+
+def _no_feasible_time(model, started):
+    spline = model.spline(proportional_intervals(model.problem))
+    return _finish(model.problem, spline, PlanStatus.INFEASIBLE, 0, started,
+                   'no feasible execution time found: the end velocities and accelerations '
+                   'cannot be reconciled with the limits by stretching time')
 
 
 def evaluate(problem: Problem, intervals) -> Plan:

@@ -74,6 +74,9 @@ class SolverOptions:
         of the benchmark).
     activation_rounds : int
         How often a solve may restart with the limit rows that became near-active.
+    diagnose_infeasible : bool
+        For an infeasible fixed-time request, also find the least achievable peak ratio and
+        the minimum feasible T (two more solves).
 
     """
 
@@ -81,6 +84,7 @@ class SolverOptions:
     tolerance: float = 1e-10
     finite_differences: bool = False
     activation_rounds: int = 8
+    diagnose_infeasible: bool = True
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,187 @@
+# Copyright 2026 jerk_planner developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The main job (``make demo``): the planner and the mock servo as two processes over DDS.
+
+Sends the paper's Stewart case (Table V strokes, T = 150 ms, so the planner extends T to the
+minimum feasible) as joint waypoints, then the paper's roll experiment (10 deg sin(pi t),
+two periods at the 20 ms instruction cycle) as poses; waits for the servo to finish each,
+stops both nodes with SIGINT, reads the bag back and prints a summary.
+"""
+
+from pathlib import Path
+
+
+from .core.poses import load_platform, roll_trajectory
+from .core.problem_file import load_problem
+from .launch import isolated_environment, start_node, stop_node, wait_until
+from .resources import config_path
+
+DISCOVERY_TIMEOUT = 15.0
+
+
+class DemoError(Exception):
+    """The demo failed; the message says at which step."""
+
+
+class _Client:
+    """The demo's own node: publishes requests, follows the servo's status."""
+
+    def __init__(self):
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
+        from geometry_msgs.msg import PoseArray
+        from trajectory_msgs.msg import JointTrajectory
+        from .planner_node import LATCHED
+        self.rclpy = rclpy
+        rclpy.init()
+        self.node = rclpy.create_node('jerk_planner_demo')
+        self.joints = self.node.create_publisher(JointTrajectory, '/jerk_planner/joint_waypoints',
+                                                 10)
+        self.poses = self.node.create_publisher(PoseArray, '/jerk_planner/waypoints', 10)
+        self.plans = []
+        self.servo = {}
+        self.planner_messages = []
+        self.acknowledgements = 0
+        self.node.create_subscription(JointTrajectory, '/jerk_planner/joint_trajectory',
+                                      lambda m: self.plans.append(m), LATCHED)
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 50)
+
+    def _on_diagnostics(self, message):
+        for status in message.status:
+            values = {kv.key: kv.value for kv in status.values}
+            if status.name == 'mock_servo: execution':
+                self.servo = {'state': status.message, **values}
+            elif status.name == 'jerk_planner: plan':
+                self.planner_messages.append(status.message)
+            elif status.name == 'jerk_planner: request':
+                self.acknowledgements += 1
+
+    def spin(self, seconds):
+        self.rclpy.spin_once(self.node, timeout_sec=seconds)
+
+    def wait(self, predicate, timeout, what):
+        if not wait_until(predicate, timeout, self.spin):
+            raise DemoError(f'timed out after {timeout:g} s waiting for {what}')
+
+    def close(self):
+        self.node.destroy_node()
+        self.rclpy.try_shutdown()
+
+
+def _joint_request(names, waypoints, duration):
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+    from .messages import duration_message
+    message = JointTrajectory(joint_names=list(names))
+    message.header.frame_id = 'base_link'
+    message.points = [JointTrajectoryPoint(positions=row.tolist()) for row in waypoints]
+    message.points[-1].time_from_start = duration_message(int(round(duration * 1e9)))
+    return message
+
+
+def _pose_request(positions, quaternions):
+    from geometry_msgs.msg import Pose, PoseArray
+    message = PoseArray()
+    message.header.frame_id = 'base_link'
+    for p, q in zip(positions, quaternions):
+        pose = Pose()
+        pose.position.x, pose.position.y, pose.position.z = (float(v) for v in p)
+        (pose.orientation.x, pose.orientation.y, pose.orientation.z,
+         pose.orientation.w) = (float(v) for v in q)
+        message.poses.append(pose)
+    return message
+
+
+def send_until_acknowledged(client, publisher, message, timeout=DISCOVERY_TIMEOUT):
+    """
+    Publish a request until the planner acknowledges it on /diagnostics.
+
+    Right after discovery, the publisher may already see the subscriber while the
+    subscriber does not yet see the publisher, and a reliable but volatile message can
+    then be lost; the planner acknowledges every request at once (or rejects it), so
+    silence means: send again.
+    """
+    client.wait(lambda: publisher.get_subscription_count() > 0, timeout,
+                f'the planner to subscribe to {publisher.topic_name}')
+    answers = client.acknowledgements + len(client.planner_messages)
+    for _ in range(int(timeout / 2)):
+        publisher.publish(message)
+        if wait_until(lambda: client.acknowledgements + len(client.planner_messages) > answers,
+                      2.0, client.spin):
+            return
+    raise DemoError(f'the planner did not answer a request on {publisher.topic_name}')
+
+
+def _execute(client, publisher, message, what, plans_before, timeout):
+    send_until_acknowledged(client, publisher, message, timeout)
+    client.wait(lambda: len(client.plans) > plans_before, timeout,
+                f'the plan of {what} (planner said: {client.planner_messages[-1:]})')
+    received = plans_before + 1
+    client.wait(lambda: int(client.servo.get('trajectories_received', 0)) >= received
+                and client.servo.get('state') == 'idle', timeout,
+                f'the servo to execute {what}')
+    print(f'  {what}: planned and executed ({client.planner_messages[-1]})')
+
+
+def run(out_dir) -> Path:
+    """Run the demo; return the bag directory. Raises DemoError on any failure."""
+    out_dir = Path(out_dir)
+    env = isolated_environment(out_dir / 'ros_log')
+    import os
+    os.environ.update({k: env[k] for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE',
+                                           'ROS_LOG_DIR', 'AMENT_PREFIX_PATH')})
+    print(f'ROS_DOMAIN_ID={env["ROS_DOMAIN_ID"]}, discovery on localhost only')
+    params = str(config_path('stewart_platform.yaml'))
+    planner = start_node('planner_node', ['--params-file', params], env, out_dir / 'planner.log')
+    servo = start_node('mock_servo_node', ['-p', f'output_dir:={out_dir}', '-p',
+                                           'bag_name:=servo_bag'], env, out_dir / 'servo.log')
+    client = None
+    try:
+        client = _Client()
+        geometry = load_platform(params)
+        _, positions, quaternions = roll_trajectory(geometry)
+        _execute(client, client.poses, _pose_request(positions, quaternions),
+                 'the 10 deg sin(pi t) roll (201 poses at 20 ms)', 0, 180.0)
+        case_b = load_problem(config_path('stewart_paper.yaml'))
+        _execute(client, client.joints,
+                 _joint_request(case_b.joint_names, case_b.waypoints / 1000.0,
+                                case_b.execution_time),
+                 "the paper's Stewart case (Table V, T = 150 ms requested)", 1, 120.0)
+    finally:
+        if client is not None:
+            client.close()
+        codes = (stop_node(planner), stop_node(servo))
+    if any(code not in (0, -2) for code in codes):
+        raise DemoError(f'a node exited with {codes}; see {out_dir}/*.log')
+    return out_dir / 'servo_bag'
+
+
+def summary(bag_dir, params) -> str:
+    """Tracking error and peaks of a servo bag, in mm and degrees."""
+    from .bag_analysis import analyze_bag
+    return analyze_bag(bag_dir, load_platform(params)).text()
+
+
+def main(out_dir='runs/demo') -> int:
+    from datetime import datetime, timezone
+    out = Path(out_dir) / datetime.now(timezone.utc).strftime('%Y%m%dT%H%M%SZ')
+    try:
+        bag = run(out)
+    except DemoError as error:
+        print(f'demo failed: {error}')
+        return 1
+    print(f'\nbag: {bag}')
+    print(summary(bag, config_path('stewart_platform.yaml')))
+    return 0

@@ -1,0 +1,253 @@
+# Copyright 2026 jerk_planner developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The ``mock_servo`` node: tracks the planner's trajectory at the servo period and logs it.
+
+Subscribes ``/jerk_planner/joint_trajectory`` (remappable; RELIABLE + TRANSIENT_LOCAL, so
+it gets the last plan on start), steps the actuator model of
+:mod:`jerk_planner.core.servo_model` once per servo period, stepping as many periods as have
+elapsed in each timer tick, so the simulated rate is exact whatever the timer's jitter, and
+samples are stamped on the trajectory's own time base. Publishes ``~/joint_states`` and
+its status on ``/diagnostics``. Logs to a rosbag2 MCAP bag (see :mod:`jerk_planner.bag`):
+the received trajectories, waypoints and planner diagnostics as raw CDR, and per servo
+step the commanded state, the actual state and the tracking error as
+``sensor_msgs/JointState`` on ``/mock_servo/commanded``, ``/mock_servo/actual`` and
+``/mock_servo/tracking_error`` (effort: feed-forward force, applied force and their
+difference, N). Before a trajectory's start the servo holds its last command; a
+trajectory whose start is already past is executed from the offset it has reached.
+"""
+
+from dataclasses import dataclass, fields
+from datetime import datetime, timezone
+from pathlib import Path
+import signal
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PoseArray
+import numpy as np
+from rcl_interfaces.msg import ParameterDescriptor
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
+
+from .bag import BagWriter, RELIABLE_LATCHED, TYPESTORE
+from .core.servo_model import ActuatorParameters, ServoModel
+from .messages import diagnostic_status, NANOSECONDS, time_nanoseconds
+from .planner_node import LATCHED
+
+TRAJECTORY_TOPIC = '/jerk_planner/joint_trajectory'
+LOGGED_RAW_TOPICS = (('/jerk_planner/waypoints', 'geometry_msgs/msg/PoseArray'),
+                     ('/jerk_planner/joint_waypoints', 'trajectory_msgs/msg/JointTrajectory'),
+                     ('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray'))
+STATE_TOPICS = ('/mock_servo/commanded', '/mock_servo/actual', '/mock_servo/tracking_error')
+_JointStateBag = TYPESTORE.types['sensor_msgs/msg/JointState']
+_HeaderBag = TYPESTORE.types['std_msgs/msg/Header']
+_TimeBag = TYPESTORE.types['builtin_interfaces/msg/Time']
+
+
+@dataclass(frozen=True)
+class _Trajectory:
+    stamp_ns: int
+    names: list
+    positions: np.ndarray
+    velocities: np.ndarray
+    accelerations: np.ndarray
+
+    period_ns: int
+
+    @property
+    def end_ns(self):
+        return self.stamp_ns + (self.positions.shape[0] - 1) * self.period_ns
+
+
+def confined_bag_directory(root, name) -> Path:
+    """``root/name``, refusing names that would leave ``root`` (no ``..``, no absolute)."""
+    root = Path(root).resolve()
+    target = (root / name).resolve()
+    if name in ('', '.') or root not in target.parents:
+        raise ValueError(f'bag_name: {name!r} must name a folder inside output_dir {root}')
+    return target
+
+
+class MockServoNode(Node):
+
+    def __init__(self):
+        super().__init__('mock_servo')
+        read_only = ParameterDescriptor(read_only=True)
+        self.period = self.declare_parameter(
+            'servo_period', 0.001, ParameterDescriptor(
+                description='servo period, s', read_only=True)).value
+        output_dir = self.declare_parameter('output_dir', 'runs', ParameterDescriptor(
+            description='folder for bags', read_only=True)).value
+        default_name = datetime.now(timezone.utc).strftime('%Y%m%dT%H%M%SZ')
+        bag_name = self.declare_parameter('bag_name', default_name, ParameterDescriptor(
+            description='bag folder name inside output_dir (default: UTC time)',
+            read_only=True)).value
+        self.settle_time = self.declare_parameter('settle_time', 0.5, ParameterDescriptor(
+            description='how long to keep logging after a trajectory ends, s',
+            read_only=True)).value
+        flush_period = self.declare_parameter('flush_period', 0.25, ParameterDescriptor(
+            description='the bag is flushed at least this often, s (the most a kill loses)',
+            read_only=True)).value
+        self.actuator = ActuatorParameters(**{
+            item.name: float(self.declare_parameter(f'actuator.{item.name}', item.default,
+                                                    read_only).value)
+            for item in fields(ActuatorParameters)})
+        self.period_ns = int(round(self.period * NANOSECONDS))
+        self.bag = BagWriter(confined_bag_directory(output_dir, bag_name), flush_period)
+        self.bag.add_topic(TRAJECTORY_TOPIC, 'trajectory_msgs/msg/JointTrajectory',
+                           RELIABLE_LATCHED)
+        for topic, typename in LOGGED_RAW_TOPICS:
+            self.bag.add_topic(topic, typename)
+        for topic in STATE_TOPICS:
+            self.bag.add_topic(topic, 'sensor_msgs/msg/JointState')
+        self.model = None
+        self.trajectory = None
+        self.next_step_ns = None
+        self.command = None
+        self.trajectories_received = 0
+        self.samples_logged = 0
+        self.create_subscription(JointTrajectory, TRAJECTORY_TOPIC, self._on_trajectory,
+                                 LATCHED, raw=True)
+        for topic, typename in LOGGED_RAW_TOPICS:
+            message_type = {'geometry_msgs/msg/PoseArray': PoseArray,
+                            'trajectory_msgs/msg/JointTrajectory': JointTrajectory,
+                            'diagnostic_msgs/msg/DiagnosticArray': DiagnosticArray}[typename]
+            self.create_subscription(message_type, topic, self._logger_for(topic), 10,
+                                     raw=True)
+        self.state_publisher = self.create_publisher(JointState, '~/joint_states', 10)
+        self.diagnostics_publisher = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_timer(self.period, self._tick)
+        self.create_timer(0.5, self._publish_status)
+        self.get_logger().info(f'logging to {self.bag.directory} (resonance '
+                               f'{self.actuator.resonance_hz:.1f} Hz)')
+
+    def _logger_for(self, topic):
+        def log(data):
+            self.bag.write_raw(topic, data, self.get_clock().now().nanoseconds)
+        return log
+
+    def _on_trajectory(self, data):
+        now = self.get_clock().now().nanoseconds
+        self.bag.write_raw(TRAJECTORY_TOPIC, data, now)
+        message = deserialize_message(data, JointTrajectory)
+        if not message.points:
+            self.get_logger().warning('ignored an empty trajectory')
+            return
+        trajectory = _Trajectory(
+            time_nanoseconds(message.header.stamp), list(message.joint_names),
+            np.array([p.positions for p in message.points]),
+            np.array([p.velocities for p in message.points]),
+            np.array([p.accelerations for p in message.points]), self.period_ns)
+        self.trajectories_received += 1
+        if self.model is None:
+            self.model = ServoModel(self.actuator, self.period, trajectory.positions[0])
+            self.command = (trajectory.positions[0], np.zeros(len(trajectory.names)),
+                            np.zeros(len(trajectory.names)))
+            self.next_step_ns = trajectory.stamp_ns - (
+                -(-(trajectory.stamp_ns - now) // self.period_ns)) * self.period_ns
+        if trajectory.stamp_ns < now:
+            late = (now - trajectory.stamp_ns) / 1e6
+            self.get_logger().warning(f'trajectory start is {late:.1f} ms in the past: '
+                                      'executing from that offset')
+        self.trajectory = trajectory
+
+    def _command_at(self, time_ns):
+        trajectory = self.trajectory
+        if trajectory is None or time_ns < trajectory.stamp_ns:
+            return self.command, False
+        index = int(round((time_ns - trajectory.stamp_ns) / self.period_ns))
+        logging = time_ns <= trajectory.end_ns + self.settle_time * NANOSECONDS
+        if index >= trajectory.positions.shape[0]:
+            last = trajectory.positions[-1]
+            return (last, np.zeros_like(last), np.zeros_like(last)), logging
+        return (trajectory.positions[index], trajectory.velocities[index],
+                trajectory.accelerations[index]), logging
+
+    def _tick(self):
+        if self.model is None:
+            return
+        now = self.get_clock().now().nanoseconds
+        while self.next_step_ns <= now:
+            command, logging = self._command_at(self.next_step_ns)
+            step = self.model.step(*command)
+            self.command = (command[0], np.zeros_like(command[0]), np.zeros_like(command[0]))
+            if logging:
+                self._log(self.next_step_ns, command, step)
+            self.next_step_ns += self.period_ns
+        state = JointState(name=self.trajectory.names, position=self.model.positions.tolist(),
+                           velocity=self.model.velocities.tolist())
+        state.header.stamp = self.get_clock().now().to_msg()
+        self.state_publisher.publish(state)
+
+    def _log(self, time_ns, command, step):
+        header = _HeaderBag(_TimeBag(time_ns // NANOSECONDS, time_ns % NANOSECONDS), '')
+        names = self.trajectory.names
+        feedforward = self.model.feedforward_force(command[1], command[2])
+        commanded = _JointStateBag(header, names, np.array(command[0], float),
+                                   np.array(command[1], float), feedforward)
+        actual = _JointStateBag(header, names, step.actual_position, step.actual_velocity,
+                                step.applied_force)
+        error = _JointStateBag(header, names, commanded.position - actual.position,
+                               commanded.velocity - actual.velocity,
+                               feedforward - step.applied_force)
+        for topic, message in zip(STATE_TOPICS, (commanded, actual, error)):
+            self.bag.write(topic, message, time_ns)
+        self.samples_logged += 1
+
+    def executing(self) -> bool:
+        trajectory = self.trajectory
+        return trajectory is not None and self.next_step_ns is not None and (
+            self.next_step_ns <= trajectory.end_ns + self.settle_time * NANOSECONDS)
+
+    def _publish_status(self):
+        status = diagnostic_status(
+            'mock_servo: execution', DiagnosticStatus.OK,
+            'executing' if self.executing() else 'idle',
+            {'trajectories_received': self.trajectories_received,
+             'samples_logged': self.samples_logged, 'bag': str(self.bag.directory)})
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self.diagnostics_publisher.publish(array)
+
+    def close(self):
+        self.bag.close()
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
+    node = None
+    try:
+        node = MockServoNode()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.close()
+            node.get_logger().info(f'bag finalised: {node.bag.directory}')
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

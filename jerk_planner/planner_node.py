@@ -1,0 +1,325 @@
+# Copyright 2026 jerk_planner developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The ``planner`` node (node name ``jerk_planner``): waypoints in, jerk-optimal trajectory out.
+
+Subscribes ``~/waypoints`` (geometry_msgs/PoseArray, platform poses in ``frame_id``) and
+``~/joint_waypoints`` (trajectory_msgs/JointTrajectory, positions only, joints matched by
+name); publishes ``~/joint_trajectory`` (every servo period) and ``~/knot_trajectory``
+(the knots) with RELIABLE + TRANSIENT_LOCAL QoS, depth 1, and ``/diagnostics``; serves
+``~/replan`` (std_srvs/Trigger). Planning runs on a worker thread, the newest request
+first, so parameter and replan services stay responsive.
+"""
+
+import array
+from concurrent.futures import Future
+from dataclasses import dataclass
+import threading
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PoseArray
+import numpy as np
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
+import rclpy
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory
+
+from .core.planner_settings import DEFAULTS, DESCRIPTIONS, PlannerSettings, READ_ONLY
+from .core.poses import PLATFORM_KEYS
+from .core.problem import ProblemError
+from .core.request import MotionState, plan_request
+from .core.sampling import sample
+from .core.stewart import check_reachable, KinematicsError
+from .messages import (diagnostic_status, joint_waypoints_from_message, NANOSECONDS,
+                       poses_from_message, trajectory_message)
+
+LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                     reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+ARRAY_KEYS = ('base_anchors', 'platform_anchors', 'home_position')
+RANGES = {'servo_period': (1e-4, 0.1), 'execution_time': (1e-3, 3600.0),
+          'min_interval': (1e-5, 10.0), 'replan_lead_time': (1e-3, 10.0),
+          'weights.time': (1e-9, 1e9), 'weights.jerk': (1e-9, 1e9)}
+
+
+@dataclass(frozen=True)
+class _Request:
+    """Joint-space waypoints waiting for the worker, with the future of a replan call."""
+
+    waypoints: np.ndarray
+    duration: float | None
+    source: str
+    future: Future | None = None
+    cycle: float = 0.0
+
+
+@dataclass(frozen=True)
+class _Running:
+    """The last published plan and its start time on the ROS clock."""
+
+    plan: object
+    stamp_ns: int
+
+
+class PlannerNode(Node):
+    """Translate messages and parameters; all planning is in :mod:`jerk_planner.core`."""
+
+    def __init__(self):
+        super().__init__('jerk_planner')
+        self._declare_parameters()
+        self.settings = PlannerSettings.from_parameters(self._parameter_values())
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.trajectory_publisher = self.create_publisher(
+            JointTrajectory, '~/joint_trajectory', LATCHED)
+        self.knot_publisher = self.create_publisher(JointTrajectory, '~/knot_trajectory',
+                                                    LATCHED)
+        self.diagnostics_publisher = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_subscription(PoseArray, '~/waypoints', self._on_poses, 10)
+        self.create_subscription(JointTrajectory, '~/joint_waypoints', self._on_joints, 10)
+        self.create_service(Trigger, '~/replan', self._on_replan,
+                            callback_group=ReentrantCallbackGroup())
+        self._condition = threading.Condition()
+        self._pending = None
+        self._last_request = None
+        self._running = None
+        self._stopping = False
+        self._worker = threading.Thread(target=self._work, name='planner', daemon=True)
+        self._worker.start()
+        self.get_logger().info(
+            f'ready: {len(self.settings.joint_names)} joints, mode {self.settings.mode.value}, '
+            f'servo period {self.settings.servo_period:g} s')
+
+    def _declare_parameters(self):
+        for name, default in DEFAULTS.items():
+            descriptor = ParameterDescriptor(description=DESCRIPTIONS[name],
+                                             read_only=name in READ_ONLY)
+            if name in RANGES:
+                low, high = RANGES[name]
+                descriptor.floating_point_range = [FloatingPointRange(from_value=low,
+                                                                      to_value=high)]
+            if name in ('part_size', 'max_waypoints'):
+                descriptor.integer_range = [IntegerRange(from_value=0, to_value=1_000_000)]
+            self.declare_parameter(name, default, descriptor)
+        for key in PLATFORM_KEYS:
+            kind = Parameter.Type.DOUBLE_ARRAY if key in ARRAY_KEYS else Parameter.Type.DOUBLE
+            self.declare_parameter(f'platform.{key}', kind, ParameterDescriptor(
+                description='platform geometry (m, rad), see config/stewart_platform.yaml',
+                read_only=True))
+
+    def _parameter_values(self, changes=()):
+        values = {name: parameter.value for name, parameter in self._parameters.items()}
+        values.update({p.name: p.value for p in changes})
+        return {name: list(value) if isinstance(value, (tuple, array.array)) else value
+                for name, value in values.items() if value is not None}
+
+    def _on_set_parameters(self, parameters):
+        try:
+            settings = PlannerSettings.from_parameters(self._parameter_values(parameters))
+        except (ProblemError, ValueError) as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        self.settings = settings
+        return SetParametersResult(successful=True)
+
+    def _on_poses(self, message):
+        settings = self.settings
+        try:
+            if settings.platform is None:
+                raise ProblemError('waypoints: no platform geometry configured (platform.*)')
+            if message.header.frame_id and message.header.frame_id != settings.frame_id:
+                raise ProblemError(f'header.frame_id: {message.header.frame_id!r} is not the '
+                                   f'configured frame {settings.frame_id!r}')
+            if len(message.poses) > settings.max_waypoints:
+                raise ProblemError(f'waypoints: {len(message.poses)} poses exceed '
+                                   f'max_waypoints {settings.max_waypoints}')
+            positions, quaternions = poses_from_message(message)
+            strokes = check_reachable(settings.platform, positions, quaternions)
+        except (ProblemError, KinematicsError) as error:
+            self._report_rejected(str(error))
+            return
+        self._submit(_Request(strokes, None, 'waypoints', cycle=settings.instruction_cycle))
+
+    def _on_joints(self, message):
+        settings = self.settings
+        try:
+            if message.header.frame_id and message.header.frame_id != settings.frame_id:
+                raise ProblemError(f'header.frame_id: {message.header.frame_id!r} is not the '
+                                   f'configured frame {settings.frame_id!r}')
+            waypoints, duration = joint_waypoints_from_message(message, settings.joint_names)
+        except ProblemError as error:
+            self._report_rejected(str(error))
+            return
+        self._submit(_Request(waypoints, duration, 'joint_waypoints'))
+
+    def _on_replan(self, request, response):
+        with self._condition:
+            last = self._last_request
+        if last is None:
+            response.success = False
+            response.message = 'no waypoints received yet'
+            return response
+        future = Future()
+        self._submit(_Request(last.waypoints, last.duration, 'replan', future, last.cycle))
+        try:
+            response.success, response.message = future.result(timeout=60.0)
+        except TimeoutError:
+            response.success, response.message = False, 'planning did not finish in 60 s'
+        return response
+
+    def _submit(self, request):
+        self._send_diagnostics(diagnostic_status(
+            'jerk_planner: request', DiagnosticStatus.OK,
+            f'accepted {request.waypoints.shape[0]} waypoints from {request.source}',
+            {'waypoints': request.waypoints.shape[0], 'source': request.source}))
+        with self._condition:
+            superseded = self._pending
+            self._pending = request
+            self._last_request = request
+            self._condition.notify()
+        if superseded is not None and superseded.future is not None:
+            superseded.future.set_result((False, 'superseded by a newer request'))
+
+    def _work(self):
+        while True:
+            with self._condition:
+                while self._pending is None and not self._stopping:
+                    self._condition.wait()
+                if self._stopping:
+                    return
+                request, self._pending = self._pending, None
+            try:
+                outcome = self._plan_and_publish(request)
+            except Exception as error:  # a failed plan must never kill the node
+                self.get_logger().error(f'planning failed: {error!r}')
+                outcome = (False, f'planning failed: {error}')
+            if request.future is not None:
+                request.future.set_result(outcome)
+
+    def _takeover(self, settings):
+        """Start time of the new plan (ns) and the state the running plan commands then."""
+        now = self.get_clock().now().nanoseconds
+        lead = int(settings.replan_lead_time * NANOSECONDS)
+        running = self._running
+        if running is None:
+            return now + lead, None
+        period = int(round(settings.servo_period * NANOSECONDS))
+        steps = -(-(now + lead - running.stamp_ns) // period)
+        stamp = running.stamp_ns + max(steps, 0) * period
+        return stamp, MotionState.of_plan(running.plan, (stamp - running.stamp_ns) / NANOSECONDS)
+
+    def _plan_and_publish(self, request):
+        settings = self.settings
+        stamp, start = self._takeover(settings)
+        try:
+            result = plan_request(settings, request.waypoints, request.duration, start,
+                                  cycle=request.cycle)
+        except ProblemError as error:
+            self._report_rejected(str(error))
+            return False, str(error)
+        now = self.get_clock().now().nanoseconds
+        if stamp < now and self._running is None:
+            stamp = now + int(settings.replan_lead_time * NANOSECONDS)
+        elif stamp < now:
+            stamp, start = self._takeover(settings)
+            result = plan_request(settings, request.waypoints, request.duration, start,
+                                  cycle=request.cycle)
+        self._publish_diagnostics(result)
+        if not result.feasible:
+            self.get_logger().warning(f'not published: {result.message}')
+            return False, result.message
+        self._publish(result, stamp, settings)
+        self._running = _Running(result, stamp)
+        ratios = result.peaks.ratios.max(axis=1)
+        summary = (f'T={result.execution_time:.6g} s, objective {result.objective:.6g}, '
+                   f'peak ratios v {ratios[0]:.3f} a {ratios[1]:.3f} j {ratios[2]:.3f}')
+        self.get_logger().info(f'published ({request.source}): {summary}')
+        return True, summary
+
+    def _publish(self, result, stamp, settings):
+        samples = sample(result.spline, settings.servo_period)
+        period_ns = int(round(settings.servo_period * NANOSECONDS))
+        offsets = np.arange(samples.times.size, dtype=np.int64) * period_ns
+        offsets[-1] = int(round(samples.times[-1] * NANOSECONDS))
+        self.trajectory_publisher.publish(trajectory_message(
+            settings.joint_names, settings.frame_id, stamp, offsets, samples.positions,
+            samples.velocities, samples.accelerations))
+        spline = result.spline
+        self.knot_publisher.publish(trajectory_message(
+            settings.joint_names, settings.frame_id, stamp,
+            np.round(spline.times * NANOSECONDS).astype(np.int64), spline.positions,
+            spline.velocities, spline.accelerations))
+
+    def _publish_diagnostics(self, result):
+        ratios = result.peaks.ratios.max(axis=1)
+        values = {'status': result.status.value, 'mode': result.problem.mode.value,
+                  'execution_time': result.execution_time, 'objective': result.objective,
+                  'solve_time_s': result.solve_time_s, 'iterations': result.iterations,
+                  'peak_ratio.velocity': ratios[0], 'peak_ratio.acceleration': ratios[1],
+                  'peak_ratio.jerk': ratios[2]}
+        if result.min_feasible_time is not None:
+            values['min_feasible_time'] = result.min_feasible_time
+        for kind, limit in zip(('velocity', 'acceleration', 'jerk'),
+                               result.problem.limits.as_rows()):
+            values[f'limits.{kind}'] = ','.join(f'{v:.9g}' for v in limit)
+        level = DiagnosticStatus.OK if result.feasible else DiagnosticStatus.ERROR
+        self._send_diagnostics(diagnostic_status('jerk_planner: plan', level, result.message,
+                                                 values))
+
+    def _report_rejected(self, reason):
+        self.get_logger().error(f'request rejected: {reason}')
+        self._send_diagnostics(diagnostic_status('jerk_planner: plan', DiagnosticStatus.ERROR,
+                                                 f'request rejected: {reason}',
+                                                 {'status': 'rejected'}))
+
+    def _send_diagnostics(self, status):
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self.diagnostics_publisher.publish(array)
+
+    def stop(self):
+        with self._condition:
+            self._stopping = True
+            self._condition.notify()
+        self._worker.join(timeout=5.0)
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = PlannerNode()
+        executor = MultiThreadedExecutor(num_threads=4)
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ProblemError as error:
+        print(f'planner: invalid parameters: {error}')
+        return 2
+    finally:
+        if node is not None:
+            node.stop()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
