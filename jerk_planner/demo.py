@@ -36,7 +36,7 @@ class DemoError(Exception):
     """The demo failed; the message says at which step."""
 
 
-class _Client:
+class Client:
     """The demo's own node: publishes requests, follows the servo's status."""
 
     def __init__(self):
@@ -81,7 +81,7 @@ class _Client:
         self.rclpy.try_shutdown()
 
 
-def _joint_request(names, waypoints, duration):
+def joint_request(names, waypoints, duration):
     from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
     from .messages import duration_message
     message = JointTrajectory(joint_names=list(names))
@@ -91,7 +91,7 @@ def _joint_request(names, waypoints, duration):
     return message
 
 
-def _pose_request(positions, quaternions):
+def pose_request(positions, quaternions):
     from geometry_msgs.msg import Pose, PoseArray
     message = PoseArray()
     message.header.frame_id = 'base_link'
@@ -149,15 +149,15 @@ def run(out_dir) -> Path:
                                            'bag_name:=servo_bag'], env, out_dir / 'servo.log')
     client = None
     try:
-        client = _Client()
+        client = Client()
         geometry = load_platform(params)
         _, positions, quaternions = roll_trajectory(geometry)
-        _execute(client, client.poses, _pose_request(positions, quaternions),
+        _execute(client, client.poses, pose_request(positions, quaternions),
                  'the 10 deg sin(pi t) roll (201 poses at 20 ms)', 0, 180.0)
         case_b = load_problem(config_path('stewart_paper.yaml'))
         _execute(client, client.joints,
-                 _joint_request(case_b.joint_names, case_b.waypoints / 1000.0,
-                                case_b.execution_time),
+                 joint_request(case_b.joint_names, case_b.waypoints / 1000.0,
+                               case_b.execution_time),
                  "the paper's Stewart case (Table V, T = 150 ms requested)", 1, 120.0)
     finally:
         if client is not None:

@@ -25,8 +25,9 @@ the received trajectories, waypoints and planner diagnostics as raw CDR, and per
 step the commanded state, the actual state and the tracking error as
 ``sensor_msgs/JointState`` on ``/mock_servo/commanded``, ``/mock_servo/actual`` and
 ``/mock_servo/tracking_error`` (effort: feed-forward force, applied force and their
-difference, N). Before a trajectory's start the servo holds its last command; a
-trajectory whose start is already past is executed from the offset it has reached.
+difference, N). A trajectory takes over at its header stamp: until then the running one
+goes on (or the servo holds its last command); one whose start is already past is executed
+from the offset it has reached.
 """
 
 from dataclasses import dataclass, fields
@@ -42,6 +43,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
+from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
@@ -118,6 +120,7 @@ class MockServoNode(Node):
             self.bag.add_topic(topic, 'sensor_msgs/msg/JointState')
         self.model = None
         self.trajectory = None
+        self.queued = []
         self.next_step_ns = None
         self.command = None
         self.trajectories_received = 0
@@ -165,9 +168,15 @@ class MockServoNode(Node):
             late = (now - trajectory.stamp_ns) / 1e6
             self.get_logger().warning(f'trajectory start is {late:.1f} ms in the past: '
                                       'executing from that offset')
-        self.trajectory = trajectory
+        self.queued = sorted(
+            [t for t in self.queued if t.stamp_ns < trajectory.stamp_ns] + [trajectory],
+            key=lambda t: t.stamp_ns)
+        if self.trajectory is None:
+            self.trajectory = self.queued.pop(0)
 
     def _command_at(self, time_ns):
+        while self.queued and self.queued[0].stamp_ns <= time_ns:
+            self.trajectory = self.queued.pop(0)
         trajectory = self.trajectory
         if trajectory is None or time_ns < trajectory.stamp_ns:
             return self.command, False
@@ -230,8 +239,11 @@ class MockServoNode(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
+    # rclpy's own SIGINT handler raises KeyboardInterrupt wherever the main thread is, which
+    # could cut a servo step's three bag records apart; shut down between callbacks instead.
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    for number in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(number, lambda *_: rclpy.try_shutdown())
     node = None
     try:
         node = MockServoNode()

@@ -27,6 +27,7 @@ import array
 from concurrent.futures import Future
 from dataclasses import dataclass
 import threading
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseArray
@@ -54,6 +55,7 @@ from .messages import (diagnostic_status, joint_waypoints_from_message, NANOSECO
 LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                      reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+MAX_PLANNING_ATTEMPTS = 4
 ARRAY_KEYS = ('base_anchors', 'platform_anchors', 'home_position')
 RANGES = {'servo_period': (1e-4, 0.1), 'execution_time': (1e-3, 3600.0),
           'min_interval': (1e-5, 10.0), 'replan_lead_time': (1e-3, 10.0),
@@ -212,34 +214,47 @@ class PlannerNode(Node):
             if request.future is not None:
                 request.future.set_result(outcome)
 
-    def _takeover(self, settings):
+    def _takeover(self, settings, lead):
         """Start time of the new plan (ns) and the state the running plan commands then."""
         now = self.get_clock().now().nanoseconds
-        lead = int(settings.replan_lead_time * NANOSECONDS)
         running = self._running
         if running is None:
-            return now + lead, None
+            return now + int(lead * NANOSECONDS), None
         period = int(round(settings.servo_period * NANOSECONDS))
-        steps = -(-(now + lead - running.stamp_ns) // period)
+        steps = -(-(now + int(lead * NANOSECONDS) - running.stamp_ns) // period)
         stamp = running.stamp_ns + max(steps, 0) * period
         return stamp, MotionState.of_plan(running.plan, (stamp - running.stamp_ns) / NANOSECONDS)
 
-    def _plan_and_publish(self, request):
-        settings = self.settings
-        stamp, start = self._takeover(settings)
-        try:
+    def _plan_in_time(self, settings, request):
+        """
+        Plan so that the result is published before its takeover instant.
+
+        A plan that takes over from a running one in the past would make the servo join it
+        part-way, breaking continuity; so while that happens the request is planned again
+        with a lead of twice the measured solve time. A first plan just starts later.
+        """
+        lead = settings.replan_lead_time
+        for _ in range(MAX_PLANNING_ATTEMPTS):
+            stamp, start = self._takeover(settings, lead)
+            started = time.monotonic()
             result = plan_request(settings, request.waypoints, request.duration, start,
                                   cycle=request.cycle)
+            now = self.get_clock().now().nanoseconds
+            if stamp > now:
+                return result, stamp
+            if start is None:
+                return result, now + int(settings.replan_lead_time * NANOSECONDS)
+            lead = settings.replan_lead_time + 2 * (time.monotonic() - started)
+        raise ProblemError(f'planning took longer than its lead time in '
+                           f'{MAX_PLANNING_ATTEMPTS} attempts (last lead {lead:.3f} s)')
+
+    def _plan_and_publish(self, request):
+        settings = self.settings
+        try:
+            result, stamp = self._plan_in_time(settings, request)
         except ProblemError as error:
             self._report_rejected(str(error))
             return False, str(error)
-        now = self.get_clock().now().nanoseconds
-        if stamp < now and self._running is None:
-            stamp = now + int(settings.replan_lead_time * NANOSECONDS)
-        elif stamp < now:
-            stamp, start = self._takeover(settings)
-            result = plan_request(settings, request.waypoints, request.duration, start,
-                                  cycle=request.cycle)
         self._publish_diagnostics(result)
         if not result.feasible:
             self.get_logger().warning(f'not published: {result.message}')

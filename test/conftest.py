@@ -12,11 +12,19 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
+import os
+import random
+
 from jerk_planner.core.problem import Boundary, Limits, Problem
 from jerk_planner.core.problem_file import load_problem
 from jerk_planner.resources import config_path
 import numpy as np
 import pytest
+
+# Every test run gets its own DDS domain on localhost, before any rclpy participant exists.
+os.environ['ROS_DOMAIN_ID'] = str(random.SystemRandom().randint(1, 100))
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+os.environ.setdefault('ROS_LOG_DIR', os.path.join(os.getcwd(), 'runs', 'ros_log'))
 
 
 @pytest.fixture(scope='session')

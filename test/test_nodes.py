@@ -1,0 +1,219 @@
+# Copyright 2026 jerk_planner developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The planner and mock servo as real processes over real DDS, and the servo's bag."""
+
+import dataclasses
+import os
+from pathlib import Path
+import tempfile
+
+from jerk_planner.bag import read_messages
+from jerk_planner.core.poses import load_platform, poses_from_mapping
+from jerk_planner.core.problem_file import read_yaml
+from jerk_planner.core.stewart import strokes
+from jerk_planner.demo import Client, joint_request, pose_request, send_until_acknowledged
+from jerk_planner.launch import isolated_environment, start_node, stop_node
+from jerk_planner.resources import config_path
+import numpy as np
+import pytest
+
+PARAMS = str(config_path('stewart_platform.yaml'))
+LIMITS = {'velocity': 0.385, 'acceleration': 3.0, 'jerk': 40.0}
+WAIT = 30.0
+
+
+@pytest.fixture(scope='module')
+def nodes():
+    """Start a planner and a servo on this test run's own DDS domain, and a client."""
+    work = Path(tempfile.mkdtemp(prefix='jerk_planner_nodes_'))
+    env = isolated_environment(work / 'ros_log', int(os.environ['ROS_DOMAIN_ID']))
+    planner = start_node('planner_node', ['--params-file', PARAMS, '-p',
+                                          'replan_lead_time:=0.08'], env, work / 'planner.log')
+    servo = start_node('mock_servo_node', ['-p', f'output_dir:={work}', '-p', 'bag_name:=bag',
+                                           '-p', 'settle_time:=0.1'], env, work / 'servo.log')
+    client = Client()
+    yield dataclasses.make_dataclass('Nodes', ['planner', 'servo', 'client', 'work'])(
+        planner, servo, client, work)
+    client.close()
+    for process in (planner, servo):
+        stop_node(process)
+
+
+def _points(message):
+    positions = np.array([p.positions for p in message.points])
+    velocities = np.array([p.velocities for p in message.points])
+    accelerations = np.array([p.accelerations for p in message.points])
+    offsets = np.array([p.time_from_start.sec * 10**9 + p.time_from_start.nanosec
+                        for p in message.points])
+    return positions, velocities, accelerations, offsets
+
+
+def assert_within_limits(message, period=0.001):
+    """Every published point within the limits; jerk from the accelerations' differences."""
+    _, velocities, accelerations, _ = _points(message)
+    assert np.abs(velocities).max() <= LIMITS['velocity']
+    assert np.abs(accelerations).max() <= LIMITS['acceleration']
+    assert np.abs(np.diff(accelerations, axis=0)).max() / period <= LIMITS['jerk'] * (1 + 1e-9)
+
+
+def _send(nodes, publisher, message, plans_before):
+    send_until_acknowledged(nodes.client, publisher, message, WAIT)
+    nodes.client.wait(lambda: len(nodes.client.plans) > plans_before, WAIT, 'a plan')
+    return nodes.client.plans[-1]
+
+
+def test_pose_array_in_joint_trajectory_out(nodes):
+    data = read_yaml(config_path('example_poses.yaml'))
+    positions, quaternions = poses_from_mapping(data)
+    plan = _send(nodes, nodes.client.poses, pose_request(positions, quaternions), 0)
+    points, velocities, accelerations, offsets = _points(plan)
+    assert offsets[-1] % 1_000_000 == 0 and offsets[-1] > 4 * 20_000_000
+    assert len(plan.points) == offsets[-1] // 1_000_000 + 1
+    assert nodes.client.planner_messages[-1].startswith('extended T from 0.08 s to ')
+    np.testing.assert_array_equal(offsets, np.arange(len(plan.points)) * 1_000_000)
+    assert list(plan.joint_names) == [f'leg_{i}' for i in range(1, 7)]
+    assert plan.header.frame_id == 'base_link' and plan.header.stamp.sec > 0
+    geometry = load_platform(PARAMS)
+    np.testing.assert_allclose(points[0], strokes(geometry, positions[0], quaternions[0])[0],
+                               atol=1e-12)
+    np.testing.assert_allclose(points[-1], strokes(geometry, positions[-1], quaternions[-1])[0],
+                               atol=1e-12)
+    np.testing.assert_allclose(velocities[[0, -1]], 0, atol=1e-12)
+    assert_within_limits(plan)
+
+
+def _parameter_client(nodes, service_type, name):
+    client = nodes.client.node.create_client(service_type, f'/jerk_planner/{name}')
+    assert client.wait_for_service(timeout_sec=WAIT)
+    return client
+
+
+def _call(nodes, client, request):
+    future = client.call_async(request)
+    nodes.client.wait(future.done, WAIT, f'{client.srv_name}')
+    return future.result()
+
+
+def test_parameters_file_override_and_rejection(nodes):
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import GetParameters, SetParameters
+    get = _parameter_client(nodes, GetParameters, 'get_parameters')
+    values = _call(nodes, get, GetParameters.Request(
+        names=['limits.jerk', 'replan_lead_time', 'platform.base_radius'])).values
+    assert list(values[0].double_array_value) == [40.0] * 6
+    assert values[1].double_value == 0.08
+    assert values[2].double_value == 0.35
+    setter = _parameter_client(nodes, SetParameters, 'set_parameters')
+    bad = Parameter(name='limits.velocity', value=ParameterValue(
+        type=ParameterType.PARAMETER_DOUBLE_ARRAY, double_array_value=[0.1] * 5 + [-1.0]))
+    result = _call(nodes, setter, SetParameters.Request(parameters=[bad])).results[0]
+    assert not result.successful
+    assert result.reason == 'limits.velocity[5]: must be a positive number, got -1.0'
+    mode = Parameter(name='mode', value=ParameterValue(type=ParameterType.PARAMETER_STRING,
+                                                       string_value='fastest'))
+    result = _call(nodes, setter, SetParameters.Request(parameters=[mode])).results[0]
+    assert not result.successful and "unknown mode 'fastest'" in result.reason
+    values = _call(nodes, get, GetParameters.Request(names=['limits.velocity', 'mode'])).values
+    assert list(values[0].double_array_value) == [0.385] * 6
+    assert values[1].string_value == 'fixed_time'
+
+
+def test_bad_request_is_rejected_and_the_last_plan_stays(nodes):
+    plans = len(nodes.client.plans)
+    last = nodes.client.plans[-1]
+    positions = np.array([[0, 0, 0.45], [0, 0, float('nan')]])
+    quaternions = np.array([[0, 0, 0, 1.0], [0, 0, 0, 1.0]])
+    answers = len(nodes.client.planner_messages)
+    nodes.client.poses.publish(pose_request(positions, quaternions))
+    nodes.client.wait(lambda: len(nodes.client.planner_messages) > answers, WAIT, 'rejection')
+    assert nodes.client.planner_messages[-1] == 'request rejected: poses[1]: non-finite value'
+    late = []
+    from trajectory_msgs.msg import JointTrajectory
+    from jerk_planner.planner_node import LATCHED
+    nodes.client.node.create_subscription(JointTrajectory, '/jerk_planner/joint_trajectory',
+                                          late.append, LATCHED)
+    nodes.client.wait(lambda: late, WAIT, 'the latched plan for a late subscriber')
+    assert late[0].header.stamp == last.header.stamp
+    assert len(nodes.client.plans) == plans
+
+
+def test_replan_service_answers_and_republishes(nodes):
+    from std_srvs.srv import Trigger
+    client = nodes.client.node.create_client(Trigger, '/jerk_planner/replan')
+    assert client.wait_for_service(timeout_sec=WAIT)
+    plans = len(nodes.client.plans)
+    response = _call(nodes, client, Trigger.Request())
+    assert response.success, response.message
+    assert response.message.startswith('T=') and 'peak ratios' in response.message
+    nodes.client.wait(lambda: len(nodes.client.plans) > plans, WAIT, 'the replanned trajectory')
+    assert_within_limits(nodes.client.plans[-1])
+
+
+def test_replanning_mid_motion_keeps_the_command_continuous(nodes):
+    names = [f'leg_{i}' for i in range(1, 7)]
+    long_move = np.array([[0.0] * 6, [0.01] * 6, [-0.01] * 6, [0.0] * 6])
+    plans = len(nodes.client.plans)
+    logged = int(nodes.client.servo.get('samples_logged', 0))
+    first = _send(nodes, nodes.client.joints, joint_request(names, long_move, 2.0), plans)
+    nodes.client.wait(lambda: int(nodes.client.servo.get('samples_logged', 0)) > logged + 300,
+                      WAIT, 'the servo to execute part of the first plan')
+    target = np.array([[0.02, 0.0, 0.0, 0.0, 0.0, -0.02]])
+    second = _send(nodes, nodes.client.joints, joint_request(names, target, 1.0), plans + 1)
+    switch = (second.header.stamp.sec - first.header.stamp.sec) * 10**9 + (
+        second.header.stamp.nanosec - first.header.stamp.nanosec)
+    old, new = _points(first), _points(second)
+    assert 0 < switch < old[3][-1] and switch % 1_000_000 == 0
+    index = switch // 1_000_000
+    for k in range(3):
+        np.testing.assert_allclose(new[k][0], old[k][index], atol=1e-9)
+    assert_within_limits(second)
+
+
+def test_servo_bag_reads_back_with_two_independent_readers(nodes):
+    nodes.client.wait(lambda: nodes.client.servo.get('state') == 'idle', WAIT,
+                      'the servo to finish')
+    assert stop_node(nodes.servo) == 0
+    bag = nodes.work / 'bag'
+    assert (bag / 'metadata.yaml').is_file()
+    contents = read_messages(bag)
+    assert not contents.truncated
+    assert contents.types['/mock_servo/commanded'] == 'sensor_msgs/msg/JointState'
+    assert contents.types['/jerk_planner/joint_trajectory'] == (
+        'trajectory_msgs/msg/JointTrajectory')
+    commanded = [m for _, m in contents.topics['/mock_servo/commanded']]
+    actual = [m for _, m in contents.topics['/mock_servo/actual']]
+    error = [m for _, m in contents.topics['/mock_servo/tracking_error']]
+    assert len(commanded) == len(actual) == len(error) > 1000
+    stamps = np.array([m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in commanded])
+    steps = np.diff(stamps)
+    assert np.all(steps % 1_000_000 == 0)
+    assert np.count_nonzero(steps == 1_000_000) > 0.9 * steps.size
+    for c, a, e in zip(commanded[::97], actual[::97], error[::97]):
+        np.testing.assert_array_equal(np.array(e.position), np.array(c.position) - a.position)
+    velocities = np.array([m.velocity for m in commanded])
+    contiguous = np.flatnonzero(steps == 1_000_000)
+    second_difference = velocities[contiguous[1:] + 1] - 2 * velocities[contiguous[1:]] + (
+        velocities[contiguous[1:] - 1])
+    consecutive = contiguous[1:] - contiguous[:-1] == 1
+    assert np.abs(second_difference[consecutive]).max() / 1e-6 <= LIMITS['jerk'] * (1 + 1e-6)
+    from rosbags.highlevel import AnyReader
+    with AnyReader([bag]) as reader:
+        topics = {c.topic: c.msgtype for c in reader.connections}
+        assert topics['/mock_servo/actual'] == 'sensor_msgs/msg/JointState'
+        count = 0
+        for connection, _, raw in reader.messages():
+            reader.deserialize(raw, connection.msgtype)
+            count += 1
+        assert count == sum(len(v) for v in contents.topics.values())
