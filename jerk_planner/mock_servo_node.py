@@ -34,6 +34,7 @@ from dataclasses import dataclass, fields
 from datetime import datetime, timezone
 from pathlib import Path
 import signal
+import threading
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseArray
@@ -240,17 +241,20 @@ class MockServoNode(Node):
 
 def main(args=None):
     # rclpy's own SIGINT handler raises KeyboardInterrupt wherever the main thread is, which
-    # could cut a servo step's three bag records apart; shut down between callbacks instead.
+    # could cut a servo step's three bag records apart; the handlers here only ask the spin
+    # loop to stop between callbacks, and the bag is finalised after it.
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
     for number in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(number, lambda *_: rclpy.try_shutdown())
+        signal.signal(number, lambda *_: stop.set())
     node = None
     try:
         node = MockServoNode()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=0.05)
+    except ExternalShutdownException:
         pass
     finally:
         if node is not None:
