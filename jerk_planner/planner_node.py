@@ -230,8 +230,9 @@ class PlannerNode(Node):
         Plan so that the result is published before its takeover instant.
 
         A plan that takes over from a running one in the past would make the servo join it
-        part-way, breaking continuity; so while that happens the request is planned again
-        with a lead of twice the measured solve time. A first plan just starts later.
+        part-way, breaking continuity; so unless half the lead time is still left for
+        transport when planning ends, the request is planned again with a lead of twice
+        the measured solve time. A first plan just starts later.
         """
         lead = settings.replan_lead_time
         for _ in range(MAX_PLANNING_ATTEMPTS):
@@ -239,11 +240,15 @@ class PlannerNode(Node):
             started = time.monotonic()
             result = plan_request(settings, request.waypoints, request.duration, start,
                                   cycle=request.cycle)
+            if not result.feasible:
+                return result, stamp, None
+            messages = self._messages(result, stamp, settings)
             now = self.get_clock().now().nanoseconds
-            if stamp > now:
-                return result, stamp
+            if stamp - now >= settings.replan_lead_time * NANOSECONDS / 2:
+                return result, stamp, messages
             if start is None:
-                return result, now + int(settings.replan_lead_time * NANOSECONDS)
+                stamp = now + int(settings.replan_lead_time * NANOSECONDS)
+                return result, stamp, self._messages(result, stamp, settings)
             lead = settings.replan_lead_time + 2 * (time.monotonic() - started)
         raise ProblemError(f'planning took longer than its lead time in '
                            f'{MAX_PLANNING_ATTEMPTS} attempts (last lead {lead:.3f} s)')
@@ -251,7 +256,7 @@ class PlannerNode(Node):
     def _plan_and_publish(self, request):
         settings = self.settings
         try:
-            result, stamp = self._plan_in_time(settings, request)
+            result, stamp, messages = self._plan_in_time(settings, request)
         except ProblemError as error:
             self._report_rejected(str(error))
             return False, str(error)
@@ -259,7 +264,8 @@ class PlannerNode(Node):
         if not result.feasible:
             self.get_logger().warning(f'not published: {result.message}')
             return False, result.message
-        self._publish(result, stamp, settings)
+        self.trajectory_publisher.publish(messages[0])
+        self.knot_publisher.publish(messages[1])
         self._running = _Running(result, stamp)
         ratios = result.peaks.ratios.max(axis=1)
         summary = (f'T={result.execution_time:.6g} s, objective {result.objective:.6g}, '
@@ -267,19 +273,19 @@ class PlannerNode(Node):
         self.get_logger().info(f'published ({request.source}): {summary}')
         return True, summary
 
-    def _publish(self, result, stamp, settings):
+    def _messages(self, result, stamp, settings):
+        """Build the servo-period and the knot JointTrajectory of a plan starting at ``stamp``."""
         samples = sample(result.spline, settings.servo_period)
         period_ns = int(round(settings.servo_period * NANOSECONDS))
         offsets = np.arange(samples.times.size, dtype=np.int64) * period_ns
         offsets[-1] = int(round(samples.times[-1] * NANOSECONDS))
-        self.trajectory_publisher.publish(trajectory_message(
-            settings.joint_names, settings.frame_id, stamp, offsets, samples.positions,
-            samples.velocities, samples.accelerations))
+        dense = trajectory_message(settings.joint_names, settings.frame_id, stamp, offsets,
+                                   samples.positions, samples.velocities, samples.accelerations)
         spline = result.spline
-        self.knot_publisher.publish(trajectory_message(
-            settings.joint_names, settings.frame_id, stamp,
-            np.round(spline.times * NANOSECONDS).astype(np.int64), spline.positions,
-            spline.velocities, spline.accelerations))
+        knots = trajectory_message(settings.joint_names, settings.frame_id, stamp,
+                                   np.round(spline.times * NANOSECONDS).astype(np.int64),
+                                   spline.positions, spline.velocities, spline.accelerations)
+        return dense, knots
 
     def _publish_diagnostics(self, result):
         ratios = result.peaks.ratios.max(axis=1)

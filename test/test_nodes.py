@@ -40,7 +40,7 @@ def nodes():
     work = Path(tempfile.mkdtemp(prefix='jerk_planner_nodes_'))
     env = isolated_environment(work / 'ros_log', int(os.environ['ROS_DOMAIN_ID']))
     planner = start_node('planner_node', ['--params-file', PARAMS, '-p',
-                                          'replan_lead_time:=0.08'], env, work / 'planner.log')
+                                          'replan_lead_time:=0.12'], env, work / 'planner.log')
     servo = start_node('mock_servo_node', ['-p', f'output_dir:={work}', '-p', 'bag_name:=bag',
                                            '-p', 'settle_time:=0.1'], env, work / 'servo.log')
     client = Client()
@@ -113,7 +113,7 @@ def test_parameters_file_override_and_rejection(nodes):
     values = _call(nodes, get, GetParameters.Request(
         names=['limits.jerk', 'replan_lead_time', 'platform.base_radius'])).values
     assert list(values[0].double_array_value) == [40.0] * 6
-    assert values[1].double_value == 0.08
+    assert values[1].double_value == 0.12
     assert values[2].double_value == 0.35
     setter = _parameter_client(nodes, SetParameters, 'set_parameters')
     bad = Parameter(name='limits.velocity', value=ParameterValue(
@@ -165,6 +165,8 @@ def test_replanning_mid_motion_keeps_the_command_continuous(nodes):
     names = [f'leg_{i}' for i in range(1, 7)]
     long_move = np.array([[0.0] * 6, [0.01] * 6, [-0.01] * 6, [0.0] * 6])
     plans = len(nodes.client.plans)
+    nodes.client.wait(lambda: nodes.client.servo.get('state') == 'idle', WAIT,
+                      'the servo to finish the earlier plans')
     logged = int(nodes.client.servo.get('samples_logged', 0))
     first = _send(nodes, nodes.client.joints, joint_request(names, long_move, 2.0), plans)
     nodes.client.wait(lambda: int(nodes.client.servo.get('samples_logged', 0)) > logged + 300,

@@ -44,7 +44,7 @@ DEFAULTS = {
     'on_infeasible': 'reject',
     'part_size': 0,
     'max_waypoints': 2000,
-    'replan_lead_time': 0.05,
+    'replan_lead_time': 0.1,
     'instruction_cycle': 0.0,
 }
 
