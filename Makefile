@@ -22,6 +22,7 @@ $(STAMP): setup.py setup.cfg package.xml
 demo: venv
 	$(BIN)/jerk-planner paper --out runs/paper
 	$(BIN)/jerk-planner demo --out runs/demo
+	$(BIN)/jerk-planner experiment --out runs/experiment
 
 test: venv
 	$(BIN)/python -m pytest -q

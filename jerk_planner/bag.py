@@ -28,6 +28,7 @@ the last flushed chunk is read back by :func:`read_messages` (with ``truncated``
 
 from dataclasses import dataclass
 from pathlib import Path
+import struct
 
 from mcap.exceptions import McapError
 from mcap.records import Channel, Message, Schema
@@ -99,16 +100,21 @@ class BagWriter:
                        log_time_ns)
 
     def write_raw(self, topic: str, data: bytes, log_time_ns: int):
-        """Write serialized CDR as received from a subscription."""
+        """
+        Write serialized CDR as received from a subscription.
+
+        A due flush happens before the message, so all messages of one log time (one servo
+        step) land in the same chunk and a kill never splits them.
+        """
         entry = self._topics[topic]
+        if self._first_ns is None:
+            self._first_ns = self._last_flush_ns = log_time_ns
+        elif log_time_ns - self._last_flush_ns >= self._flush_period_ns:
+            self.flush(log_time_ns)
         self._writer.add_message(entry.channel, log_time_ns, bytes(data), log_time_ns,
                                  entry.count)
         entry.count += 1
-        if self._first_ns is None:
-            self._first_ns = self._last_flush_ns = log_time_ns
         self._last_ns = max(self._last_ns or log_time_ns, log_time_ns)
-        if log_time_ns - self._last_flush_ns >= self._flush_period_ns:
-            self.flush(log_time_ns)
 
     def flush(self, log_time_ns=None):
         """Close the open chunk and flush the file (what SIGKILL cannot take back)."""
@@ -212,7 +218,7 @@ def read_messages(path, topics=None) -> BagContents:
                         types[channel.topic] = schema.name
                     found.setdefault(channel.topic, []).append(
                         (record.log_time, decoders[channel.id](record.data)))
-        except (McapError, EOFError, ValueError) as error:
+        except (McapError, EOFError, ValueError, struct.error) as error:
             truncated = True
             if not found and not channels:
                 raise BagError(f'{file}: not a readable MCAP file ({error})') from None

@@ -88,6 +88,11 @@ def command_demo(args):
     return demo.main(args.out)
 
 
+def command_experiment(args):
+    from . import experiment
+    return experiment.main(args.out)
+
+
 def command_analyze(args):
     from .bag_analysis import analyze_bag, comparison_text, dump_json
     geometry = load_platform(args.platform)
@@ -188,6 +193,9 @@ def build_parser():
     demo = commands.add_parser('demo', help='the planner and mock servo nodes end to end')
     demo.add_argument('--out', default='runs/demo', help='folder for the run (default runs/demo)')
     demo.set_defaults(run=command_demo)
+    experiment = commands.add_parser('experiment', help="the paper's tracking experiment")
+    experiment.add_argument('--out', default='runs/experiment', help='folder for bags and plot')
+    experiment.set_defaults(run=command_experiment)
     analyze = commands.add_parser('analyze', help='tracking error and peaks of a servo bag')
     analyze.add_argument('bag', help='bag directory or .mcap file')
     analyze.add_argument('--compare', metavar='BAG', help='a second bag, side by side')

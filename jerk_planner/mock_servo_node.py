@@ -48,19 +48,10 @@ from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from .bag import BagWriter, RELIABLE_LATCHED, TYPESTORE
 from .core.servo_model import ActuatorParameters, ServoModel
 from .messages import diagnostic_status, NANOSECONDS, time_nanoseconds
 from .planner_node import LATCHED
-
-TRAJECTORY_TOPIC = '/jerk_planner/joint_trajectory'
-LOGGED_RAW_TOPICS = (('/jerk_planner/waypoints', 'geometry_msgs/msg/PoseArray'),
-                     ('/jerk_planner/joint_waypoints', 'trajectory_msgs/msg/JointTrajectory'),
-                     ('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray'))
-STATE_TOPICS = ('/mock_servo/commanded', '/mock_servo/actual', '/mock_servo/tracking_error')
-_JointStateBag = TYPESTORE.types['sensor_msgs/msg/JointState']
-_HeaderBag = TYPESTORE.types['std_msgs/msg/Header']
-_TimeBag = TYPESTORE.types['builtin_interfaces/msg/Time']
+from .servo_log import open_servo_bag, RAW_TOPICS, TRAJECTORY_TOPIC, write_step
 
 
 @dataclass(frozen=True)
@@ -112,13 +103,7 @@ class MockServoNode(Node):
                                                     read_only).value)
             for item in fields(ActuatorParameters)})
         self.period_ns = int(round(self.period * NANOSECONDS))
-        self.bag = BagWriter(confined_bag_directory(output_dir, bag_name), flush_period)
-        self.bag.add_topic(TRAJECTORY_TOPIC, 'trajectory_msgs/msg/JointTrajectory',
-                           RELIABLE_LATCHED)
-        for topic, typename in LOGGED_RAW_TOPICS:
-            self.bag.add_topic(topic, typename)
-        for topic in STATE_TOPICS:
-            self.bag.add_topic(topic, 'sensor_msgs/msg/JointState')
+        self.bag = open_servo_bag(confined_bag_directory(output_dir, bag_name), flush_period)
         self.model = None
         self.trajectory = None
         self.queued = []
@@ -128,7 +113,7 @@ class MockServoNode(Node):
         self.samples_logged = 0
         self.create_subscription(JointTrajectory, TRAJECTORY_TOPIC, self._on_trajectory,
                                  LATCHED, raw=True)
-        for topic, typename in LOGGED_RAW_TOPICS:
+        for topic, typename in RAW_TOPICS:
             message_type = {'geometry_msgs/msg/PoseArray': PoseArray,
                             'trajectory_msgs/msg/JointTrajectory': JointTrajectory,
                             'diagnostic_msgs/msg/DiagnosticArray': DiagnosticArray}[typename]
@@ -206,18 +191,8 @@ class MockServoNode(Node):
         self.state_publisher.publish(state)
 
     def _log(self, time_ns, command, step):
-        header = _HeaderBag(_TimeBag(time_ns // NANOSECONDS, time_ns % NANOSECONDS), '')
-        names = self.trajectory.names
         feedforward = self.model.feedforward_force(command[1], command[2])
-        commanded = _JointStateBag(header, names, np.array(command[0], float),
-                                   np.array(command[1], float), feedforward)
-        actual = _JointStateBag(header, names, step.actual_position, step.actual_velocity,
-                                step.applied_force)
-        error = _JointStateBag(header, names, commanded.position - actual.position,
-                               commanded.velocity - actual.velocity,
-                               feedforward - step.applied_force)
-        for topic, message in zip(STATE_TOPICS, (commanded, actual, error)):
-            self.bag.write(topic, message, time_ns)
+        write_step(self.bag, time_ns, self.trajectory.names, command, feedforward, step)
         self.samples_logged += 1
 
     def executing(self) -> bool:

@@ -1,0 +1,158 @@
+# Copyright 2026 jerk_planner developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Bag analysis on synthetic bags with known answers, and the paper's experiment."""
+
+import json
+import shutil
+
+from jerk_planner.bag import BagError, read_messages
+from jerk_planner.bag_analysis import analyze_bag, comparison_text
+from jerk_planner.cli import main
+from jerk_planner.core.poses import load_platform
+from jerk_planner.core.problem import Limits
+from jerk_planner.core.servo_model import ServoStep
+from jerk_planner.core.stewart import strokes
+from jerk_planner.resources import config_path
+from jerk_planner.servo_log import open_servo_bag, write_limits, write_step
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+NAMES = [f'leg_{i}' for i in range(1, 7)]
+PERIOD_NS = 1_000_000
+START = 1_800_000_000 * 10**9
+LIMITS = Limits([0.5] * 6, [5.0] * 6, [50.0] * 6)
+
+
+@pytest.fixture(scope='module')
+def geometry():
+    return load_platform(config_path('stewart_platform.yaml'))
+
+
+def _write(directory, commanded, actual, velocities=None, flush_period=0.25):
+    bag = open_servo_bag(directory, flush_period)
+    write_limits(bag, START, LIMITS)
+    velocities = np.zeros_like(commanded) if velocities is None else velocities
+    for k in range(commanded.shape[0]):
+        step = ServoStep(actual[k], np.zeros(6), np.zeros(6), np.zeros(6))
+        write_step(bag, START + k * PERIOD_NS, NAMES, (commanded[k], velocities[k], 0),
+                   np.zeros(6), step)
+    return bag
+
+
+def _known_errors(count=1000):
+    times = np.arange(count) * 1e-3
+    commanded = 0.01 * np.sin(np.pi * times)[:, None] * np.arange(1, 7)
+    errors = np.tile(1e-4 * np.arange(1, 7), (count, 1))
+    errors[500] *= -3
+    return times, commanded, commanded - errors, errors
+
+
+def test_tracking_numbers_are_exact(tmp_path):
+    times, commanded, actual, errors = _known_errors()
+    velocities = 0.01 * np.pi * np.cos(np.pi * times)[:, None] * np.arange(1, 7)
+    _write(tmp_path / 'bag', commanded, actual, velocities).close()
+    report = analyze_bag(tmp_path / 'bag').report
+    np.testing.assert_allclose(report.error_max, 3e-4 * np.arange(1, 7), rtol=1e-12)
+    np.testing.assert_allclose(report.error_mean, 1e-4 * np.arange(1, 7) * (999 + 3) / 1000,
+                               rtol=1e-12)
+    np.testing.assert_allclose(report.error_rms, 1e-4 * np.arange(1, 7) * np.sqrt(
+        (999 + 9) / 1000), rtol=1e-12)
+    np.testing.assert_allclose(report.peaks[0], 0.01 * np.pi * np.arange(1, 7), rtol=1e-12)
+    np.testing.assert_allclose(report.ratios[0], report.peaks[0] / 0.5)
+    np.testing.assert_allclose(report.peaks[1], 0.01 * np.pi**2 * np.arange(1, 7), rtol=2e-3)
+    np.testing.assert_allclose(report.times, times, atol=1e-12)
+
+
+def test_known_roll_offset_is_the_roll_error(tmp_path, geometry):
+    rolls = np.radians(np.linspace(-5, 5, 200))
+    offset = 0.5
+    home = np.tile(geometry.home_position, (rolls.size, 1))
+    commanded = strokes(geometry, home, Rotation.from_euler('x', rolls[:, None]).as_quat())
+    actual = strokes(geometry, home, Rotation.from_euler(
+        'x', rolls[:, None] - np.radians(offset)).as_quat())
+    _write(tmp_path / 'bag', commanded, actual).close()
+    pose = analyze_bag(tmp_path / 'bag', geometry).report.pose
+    assert pose.rotation_max_deg[0] == pytest.approx(offset, abs=1e-9)
+    assert pose.rotation_mean_deg[0] == pytest.approx(offset, abs=1e-9)
+    np.testing.assert_allclose(pose.rotation_max_deg[1:], 0, atol=1e-9)
+    np.testing.assert_allclose(pose.translation_max_mm, 0, atol=1e-6)
+
+
+def test_compare_gives_ratios_and_the_plot_is_written(tmp_path, capsys):
+    _, commanded, actual, errors = _known_errors()
+    _write(tmp_path / 'one', commanded, actual).close()
+    _write(tmp_path / 'two', commanded, commanded - 2 * errors).close()
+    one, two = analyze_bag(tmp_path / 'one'), analyze_bag(tmp_path / 'two')
+    text = comparison_text(one, two)
+    line = next(row for row in text.splitlines() if row.startswith('max tracking error'))
+    assert line.split()[-1] == '2.000'
+    png = tmp_path / 'compare.png'
+    assert main(['analyze', str(tmp_path / 'one'), '--compare', str(tmp_path / 'two'),
+                 '--plot', str(png), '--json']) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data['second']['error_max_m'][5] == pytest.approx(2 * data['first']['error_max_m'][5])
+    assert png.stat().st_size > 20_000
+
+
+def test_truncated_bag_is_read_to_its_last_flushed_chunk(tmp_path, capsys):
+    _, commanded, actual, _ = _known_errors(3000)
+    bag = _write(tmp_path / 'bag', commanded, actual, flush_period=0.25)
+    bag.flush()
+    file = bag.path
+    size = file.stat().st_size
+    cut = tmp_path / 'cut'
+    cut.mkdir()
+    shutil.copyfile(file, cut / 'cut_0.mcap')
+    with open(cut / 'cut_0.mcap', 'r+b') as handle:
+        handle.truncate(int(size * 0.7))
+    bag.close()
+    contents = read_messages(cut)
+    assert contents.truncated
+    flushed = len(contents.topics['/mock_servo/commanded'])
+    assert 1000 <= flushed < 3000 and flushed % 250 == 0
+    assert len(contents.topics['/mock_servo/actual']) == flushed
+    analysis = analyze_bag(cut)
+    assert analysis.run.truncated and analysis.report.times.size == flushed
+    assert 'ends early' in capsys.readouterr().err
+    assert main(['analyze', str(cut), '--json']) == 0
+    assert json.loads(capsys.readouterr().out)['truncated'] is True
+
+
+def test_bag_without_servo_topics_is_a_clear_error(tmp_path, capsys):
+    bag = open_servo_bag(tmp_path / 'empty')
+    write_limits(bag, START, LIMITS)
+    bag.close()
+    with pytest.raises(BagError, match=r'no messages on /mock_servo/commanded, '
+                                       r'/mock_servo/actual'):
+        analyze_bag(tmp_path / 'empty')
+    assert main(['analyze', str(tmp_path / 'empty')]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith('jerk-planner analyze: error: ') and err.count('\n') == 1
+    (tmp_path / 'junk.mcap').write_bytes(b'not an mcap file at all')
+    assert main(['analyze', str(tmp_path / 'junk.mcap')]) == 2
+    assert 'not a readable MCAP file' in capsys.readouterr().err
+
+
+def test_paper_experiment(tmp_path):
+    from jerk_planner.experiment import run
+    summary = run(tmp_path)
+    optimal, cubic = summary['jerk_optimal'], summary['cubic_spline']
+    assert optimal['peak_jerk_ratio'] <= 1.0 + 1e-9
+    assert cubic['peak_jerk_ratio'] > 10
+    assert optimal['jerk_integral'] < cubic['jerk_integral'] / 10
+    assert optimal['roll_error_max_deg'] < cubic['roll_error_max_deg']
+    assert (tmp_path / 'experiment.png').stat().st_size > 20_000
+    assert json.loads((tmp_path / 'summary.json').read_text())['actuator']['resonance_hz'] > 20
