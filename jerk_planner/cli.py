@@ -93,6 +93,14 @@ def command_experiment(args):
     return experiment.main(args.out)
 
 
+def command_replay(args):
+    from .replay import replay
+    from datetime import datetime, timezone
+    out = args.out or Path('runs') / f'replay-{datetime.now(timezone.utc):%Y%m%dT%H%M%SZ}'
+    print(f'replayed into {replay(args.bag, args.params_file, out)}')
+    return 0
+
+
 def command_analyze(args):
     from .bag_analysis import analyze_bag, comparison_text, dump_json
     geometry = load_platform(args.platform)
@@ -196,6 +204,12 @@ def build_parser():
     experiment = commands.add_parser('experiment', help="the paper's tracking experiment")
     experiment.add_argument('--out', default='runs/experiment', help='folder for bags and plot')
     experiment.set_defaults(run=command_experiment)
+    replay = commands.add_parser('replay', help="plan a bag's waypoints again, in process")
+    replay.add_argument('bag', help='a servo bag with recorded waypoints')
+    replay.add_argument('--params-file', required=True, metavar='YAML',
+                        help='planner parameters, e.g. config/stewart_platform.yaml')
+    replay.add_argument('--out', metavar='DIR', help='folder of the new bag')
+    replay.set_defaults(run=command_replay)
     analyze = commands.add_parser('analyze', help='tracking error and peaks of a servo bag')
     analyze.add_argument('bag', help='bag directory or .mcap file')
     analyze.add_argument('--compare', metavar='BAG', help='a second bag, side by side')

@@ -21,8 +21,6 @@ from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 import numpy as np
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from .core.poses import normalise_quaternions
-from .core.problem import ProblemError
 
 NANOSECONDS = 1_000_000_000
 
@@ -55,51 +53,6 @@ def trajectory_message(names, frame_id, stamp_ns, offsets_ns, positions, velocit
                              accelerations=_doubles(a), time_from_start=duration_message(t))
         for p, v, a, t in zip(positions, velocities, accelerations, offsets_ns.tolist())]
     return message
-
-
-def poses_from_message(message):
-    """Positions (k, 3) and unit quaternions (k, 4) of a PoseArray; ProblemError if bad."""
-    count = len(message.poses)
-    data = np.array([[p.position.x, p.position.y, p.position.z, p.orientation.x,
-                      p.orientation.y, p.orientation.z, p.orientation.w]
-                     for p in message.poses], dtype=float).reshape(count, 7)
-    bad = np.argwhere(~np.isfinite(data))
-    if bad.size:
-        raise ProblemError(f'poses[{bad[0][0]}]: non-finite value')
-    try:
-        quaternions = normalise_quaternions(data[:, 3:]) if count else data[:, 3:]
-    except ValueError as error:
-        raise ProblemError(f'poses: {error}') from None
-    return data[:, :3], quaternions
-
-
-def joint_waypoints_from_message(message, joint_names):
-    """
-    Positions (m, N) in the order of ``joint_names``, and T if the request carries one.
-
-    Raises ProblemError for unknown, missing or duplicate joint names and for points whose
-    positions do not have one value per joint.
-    """
-    names = list(message.joint_names)
-    if len(set(names)) != len(names):
-        raise ProblemError(f'joint_names: duplicate names in {names}')
-    unknown = sorted(set(names) - set(joint_names))
-    if unknown:
-        raise ProblemError(f'joint_names: unknown joint {unknown[0]!r} '
-                           f'(expected {list(joint_names)})')
-    missing = [n for n in joint_names if n not in names]
-    if missing:
-        raise ProblemError(f'joint_names: missing joint {missing[0]!r}')
-    order = [names.index(n) for n in joint_names]
-    rows = []
-    for index, point in enumerate(message.points):
-        if len(point.positions) != len(names):
-            raise ProblemError(f'points[{index}].positions: expected {len(names)} values, '
-                               f'got {len(point.positions)}')
-        rows.append(np.asarray(point.positions, dtype=float)[order])
-    duration = (time_nanoseconds(message.points[-1].time_from_start) / NANOSECONDS
-                if message.points else 0.0)
-    return np.array(rows).reshape(len(rows), len(joint_names)), (duration or None)
 
 
 def diagnostic_status(name, level, message, values: dict) -> DiagnosticStatus:

@@ -49,8 +49,8 @@ from .core.problem import ProblemError
 from .core.request import MotionState, plan_request
 from .core.sampling import sample
 from .core.stewart import check_reachable, KinematicsError
-from .messages import (diagnostic_status, joint_waypoints_from_message, NANOSECONDS,
-                       poses_from_message, trajectory_message)
+from .messages import diagnostic_status, NANOSECONDS, trajectory_message
+from .waypoint_messages import joint_waypoints_from_message, poses_from_message
 
 LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                      reliability=ReliabilityPolicy.RELIABLE,

@@ -156,3 +156,48 @@ def test_paper_experiment(tmp_path):
     assert optimal['roll_error_max_deg'] < cubic['roll_error_max_deg']
     assert (tmp_path / 'experiment.png').stat().st_size > 20_000
     assert json.loads((tmp_path / 'summary.json').read_text())['actuator']['resonance_hz'] > 20
+
+
+def test_replay_reproduces_the_original_plans(tmp_path, geometry):
+    from jerk_planner.bag import TYPESTORE
+    from jerk_planner.core.planner_settings import PlannerSettings
+    from jerk_planner.core.poses import ros_parameters, roll_trajectory
+    from jerk_planner.core.problem_file import read_yaml
+    from jerk_planner.core.request import MotionState, plan_request
+    from jerk_planner.core.stewart import check_reachable
+    from jerk_planner.replay import replay
+    from jerk_planner.servo_log import write_trajectory
+    params = config_path('stewart_platform.yaml')
+    settings = PlannerSettings.from_parameters(ros_parameters(read_yaml(params)))
+    _, positions, quaternions = roll_trajectory(geometry, duration=1.0)
+    types = TYPESTORE.types
+    header = types['std_msgs/msg/Header'](types['builtin_interfaces/msg/Time'](0, 0),
+                                          'base_link')
+    poses = [types['geometry_msgs/msg/Pose'](types['geometry_msgs/msg/Point'](*p),
+                                             types['geometry_msgs/msg/Quaternion'](*q))
+             for p, q in zip(positions, quaternions)]
+    joints = np.array([[0.001] * 6, [0.0] * 6])
+    duration = types['builtin_interfaces/msg/Duration']
+    point = types['trajectory_msgs/msg/JointTrajectoryPoint']
+    joint_request = types['trajectory_msgs/msg/JointTrajectory'](header, NAMES, [
+        point(row, np.zeros(0), np.zeros(0), np.zeros(0), duration(0, 0)) for row in joints])
+    original = open_servo_bag(tmp_path / 'original')
+    original.write('/jerk_planner/waypoints',
+                   types['geometry_msgs/msg/PoseArray'](header, poses), START)
+    original.write('/jerk_planner/joint_waypoints', joint_request, START + 10**9)
+    first = plan_request(settings, check_reachable(geometry, positions, quaternions),
+                         cycle=settings.instruction_cycle)
+    second = plan_request(settings, joints, start=MotionState.of_plan(first, float('inf')))
+    for k, result in enumerate((first, second)):
+        write_trajectory(original, START + k * 10**9, NAMES, 'base_link', result.samples())
+    original.close()
+    replay(tmp_path / 'original', params, tmp_path / 'replayed')
+    recorded = read_messages(tmp_path / 'original').topics['/jerk_planner/joint_trajectory']
+    replayed = read_messages(tmp_path / 'replayed').topics['/jerk_planner/joint_trajectory']
+    assert len(recorded) == len(replayed) == 2
+    for (_, a), (_, b) in zip(recorded, replayed):
+        assert len(a.points) == len(b.points)
+        np.testing.assert_array_equal([p.positions for p in a.points],
+                                      [p.positions for p in b.points])
+    run = analyze_bag(tmp_path / 'replayed', geometry).run
+    assert run.times.size == len(recorded[0][1].points) + len(recorded[1][1].points) - 1

@@ -1,0 +1,76 @@
+# Copyright 2026 jerk_planner developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Waypoint requests from messages, without rclpy.
+
+The functions read message fields only, so they take rclpy messages (the planner node)
+and mcap_ros2's decoded ones (bag replay) alike.
+"""
+
+import numpy as np
+
+from .core.poses import normalise_quaternions
+from .core.problem import ProblemError
+
+NANOSECONDS = 1_000_000_000
+
+
+def duration_seconds(duration) -> float:
+    return (int(duration.sec) * NANOSECONDS + int(duration.nanosec)) / NANOSECONDS
+
+
+def poses_from_message(message):
+    """Positions (k, 3) and unit quaternions (k, 4) of a PoseArray; ProblemError if bad."""
+    count = len(message.poses)
+    data = np.array([[p.position.x, p.position.y, p.position.z, p.orientation.x,
+                      p.orientation.y, p.orientation.z, p.orientation.w]
+                     for p in message.poses], dtype=float).reshape(count, 7)
+    bad = np.argwhere(~np.isfinite(data))
+    if bad.size:
+        raise ProblemError(f'poses[{bad[0][0]}]: non-finite value')
+    try:
+        quaternions = normalise_quaternions(data[:, 3:]) if count else data[:, 3:]
+    except ValueError as error:
+        raise ProblemError(f'poses: {error}') from None
+    return data[:, :3], quaternions
+
+
+def joint_waypoints_from_message(message, joint_names):
+    """
+    Positions (m, N) in the order of ``joint_names``, and T if the request carries one.
+
+    Raises ProblemError for unknown, missing or duplicate joint names and for points whose
+    positions do not have one value per joint.
+    """
+    names = list(message.joint_names)
+    if len(set(names)) != len(names):
+        raise ProblemError(f'joint_names: duplicate names in {names}')
+    unknown = sorted(set(names) - set(joint_names))
+    if unknown:
+        raise ProblemError(f'joint_names: unknown joint {unknown[0]!r} '
+                           f'(expected {list(joint_names)})')
+    missing = [n for n in joint_names if n not in names]
+    if missing:
+        raise ProblemError(f'joint_names: missing joint {missing[0]!r}')
+    order = [names.index(n) for n in joint_names]
+    rows = []
+    for index, point in enumerate(message.points):
+        if len(point.positions) != len(names):
+            raise ProblemError(f'points[{index}].positions: expected {len(names)} values, '
+                               f'got {len(point.positions)}')
+        rows.append(np.asarray(point.positions, dtype=float)[order])
+    duration = (duration_seconds(message.points[-1].time_from_start)
+                if message.points else 0.0)
+    return np.array(rows).reshape(len(rows), len(joint_names)), (duration or None)
