@@ -219,3 +219,38 @@ def test_servo_bag_reads_back_with_two_independent_readers(nodes):
             reader.deserialize(raw, connection.msgtype)
             count += 1
         assert count == sum(len(v) for v in contents.topics.values())
+
+
+def test_killed_servo_leaves_a_bag_readable_to_its_last_flush(nodes, tmp_path, capsys):
+    """SIGKILL mid-run: no metadata.yaml, no footer, but every flushed step is readable."""
+    import signal
+    from jerk_planner.bag_analysis import analyze_bag
+    env = isolated_environment(tmp_path / 'ros_log', int(os.environ['ROS_DOMAIN_ID']))
+    servo = start_node('mock_servo_node', ['-p', f'output_dir:={tmp_path}', '-p',
+                                           'bag_name:=killed'], env, tmp_path / 'servo.log')
+    names = [f'leg_{i}' for i in range(1, 7)]
+    plans = len(nodes.client.plans)
+    nodes.client.wait(lambda: nodes.client.servo.get('bag', '').endswith('killed'), WAIT,
+                      'the second servo to report')
+    send_until_acknowledged(nodes.client, nodes.client.joints,
+                            joint_request(names, np.array([[0.0] * 6, [0.01] * 6]), 3.0), WAIT)
+    nodes.client.wait(lambda: len(nodes.client.plans) > plans, WAIT, 'a plan')
+    nodes.client.wait(lambda: nodes.client.servo.get('bag', '').endswith('killed') and int(
+        nodes.client.servo.get('samples_logged', 0)) > 1000, WAIT, 'a second of logging')
+    servo.send_signal(signal.SIGKILL)
+    servo.wait()
+    bag = tmp_path / 'killed'
+    assert not (bag / 'metadata.yaml').exists()
+    analysis = analyze_bag(bag)
+    assert analysis.run.truncated
+    assert analysis.report.times.size >= 750
+    np.testing.assert_allclose(np.diff(analysis.report.times), 1e-3, atol=1e-9)
+    assert 'ends early' in capsys.readouterr().err
+
+
+def test_bag_folder_stays_inside_the_output_dir(tmp_path):
+    from jerk_planner.mock_servo_node import confined_bag_directory
+    assert confined_bag_directory(tmp_path, 'run1') == (tmp_path / 'run1').resolve()
+    for name in ('../escape', '/etc/bag', '.', '', 'a/../../b'):
+        with pytest.raises(ValueError, match=r'bag_name: .* must name a folder inside'):
+            confined_bag_directory(tmp_path, name)
