@@ -12,21 +12,12 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Conversions between ROS 2 messages and the core's numpy arrays (SI units)."""
+"""Small rclpy message helpers: times in nanoseconds, diagnostics statuses."""
 
-from array import array
-
-from builtin_interfaces.msg import Duration, Time
+from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
-import numpy as np
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
-
 
 NANOSECONDS = 1_000_000_000
-
-
-def time_message(nanoseconds: int) -> Time:
-    return Time(sec=int(nanoseconds // NANOSECONDS), nanosec=int(nanoseconds % NANOSECONDS))
 
 
 def time_nanoseconds(stamp) -> int:
@@ -35,24 +26,6 @@ def time_nanoseconds(stamp) -> int:
 
 def duration_message(nanoseconds: int) -> Duration:
     return Duration(sec=int(nanoseconds // NANOSECONDS), nanosec=int(nanoseconds % NANOSECONDS))
-
-
-def _doubles(row) -> array:
-    return array('d', np.ascontiguousarray(row, dtype=float).tobytes())
-
-
-def trajectory_message(names, frame_id, stamp_ns, offsets_ns, positions, velocities,
-                       accelerations) -> JointTrajectory:
-    """Build a JointTrajectory with one point per row; offsets are time_from_start, ns."""
-    message = JointTrajectory()
-    message.header.stamp = time_message(stamp_ns)
-    message.header.frame_id = frame_id
-    message.joint_names = list(names)
-    message.points = [
-        JointTrajectoryPoint(positions=_doubles(p), velocities=_doubles(v),
-                             accelerations=_doubles(a), time_from_start=duration_message(t))
-        for p, v, a, t in zip(positions, velocities, accelerations, offsets_ns.tolist())]
-    return message
 
 
 def diagnostic_status(name, level, message, values: dict) -> DiagnosticStatus:

@@ -43,13 +43,14 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
+from .cdr import encode_joint_trajectory
 from .core.planner_settings import DEFAULTS, DESCRIPTIONS, PlannerSettings, READ_ONLY
 from .core.poses import PLATFORM_KEYS
 from .core.problem import ProblemError
 from .core.request import MotionState, plan_request
 from .core.sampling import sample
 from .core.stewart import check_reachable, KinematicsError
-from .messages import diagnostic_status, NANOSECONDS, trajectory_message
+from .messages import diagnostic_status, NANOSECONDS
 from .waypoint_messages import joint_waypoints_from_message, poses_from_message
 
 LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
@@ -274,17 +275,19 @@ class PlannerNode(Node):
         return True, summary
 
     def _messages(self, result, stamp, settings):
-        """Build the servo-period and the knot JointTrajectory of a plan starting at ``stamp``."""
+        """Serialize the servo-period and the knot JointTrajectory of a plan at ``stamp``."""
         samples = sample(result.spline, settings.servo_period)
         period_ns = int(round(settings.servo_period * NANOSECONDS))
         offsets = np.arange(samples.times.size, dtype=np.int64) * period_ns
         offsets[-1] = int(round(samples.times[-1] * NANOSECONDS))
-        dense = trajectory_message(settings.joint_names, settings.frame_id, stamp, offsets,
-                                   samples.positions, samples.velocities, samples.accelerations)
+        dense = encode_joint_trajectory(settings.joint_names, settings.frame_id, stamp, offsets,
+                                        samples.positions, samples.velocities,
+                                        samples.accelerations)
         spline = result.spline
-        knots = trajectory_message(settings.joint_names, settings.frame_id, stamp,
-                                   np.round(spline.times * NANOSECONDS).astype(np.int64),
-                                   spline.positions, spline.velocities, spline.accelerations)
+        knots = encode_joint_trajectory(settings.joint_names, settings.frame_id, stamp,
+                                        np.round(spline.times * NANOSECONDS).astype(np.int64),
+                                        spline.positions, spline.velocities,
+                                        spline.accelerations)
         return dense, knots
 
     def _publish_diagnostics(self, result):

@@ -25,6 +25,15 @@ def _pyplot():
     return plt
 
 
+def _save(plt, figure, path) -> Path:
+    figure.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+    return path
+
+
 def plot_plan(plan, path, title: str = '', unit: str = 'unit') -> Path:
     """
     Position, velocity, acceleration and jerk of every joint, limits dashed.
@@ -54,12 +63,7 @@ def plot_plan(plan, path, title: str = '', unit: str = 'unit') -> Path:
     axes[-1].set_xlabel('time [s]')
     figure.suptitle(title or f'{plan.problem.mode.value}: T = {plan.execution_time:.4g} s, '
                     f'{plan.status.value}')
-    figure.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(path, dpi=110)
-    plt.close(figure)
-    return path
+    return _save(plt, figure, path)
 
 
 def plot_analysis(analyses, path) -> Path:
@@ -85,9 +89,4 @@ def plot_analysis(analyses, path) -> Path:
     axes[-1].set_xlabel('time since the first sample [s]')
     for axis in axes:
         axis.grid(True, alpha=0.3)
-    figure.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(path, dpi=110)
-    plt.close(figure)
-    return path
+    return _save(plt, figure, path)
