@@ -75,6 +75,33 @@ def solver_rows(repeats: int):
     return rows
 
 
+def message_rows(repeats: int):
+    """A 10 s, 1 ms, 6-joint trajectory: numpy CDR against rclpy message objects."""
+    from rclpy.serialization import serialize_message
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+    from builtin_interfaces.msg import Duration
+    from .cdr import encode_joint_trajectory
+    count = 10_001
+    rng = np.random.default_rng(0)
+    q, v, a = rng.normal(size=(3, count, 6))
+    offsets = np.arange(count, dtype=np.int64) * 1_000_000
+    names = [f'leg_{i}' for i in range(1, 7)]
+
+    def with_rclpy():
+        message = JointTrajectory(joint_names=names)
+        message.points = [JointTrajectoryPoint(
+            positions=q[i].tolist(), velocities=v[i].tolist(), accelerations=a[i].tolist(),
+            time_from_start=Duration(sec=int(t // 10**9), nanosec=int(t % 10**9)))
+            for i, t in enumerate(offsets.tolist())]
+        return serialize_message(message)
+
+    ours, data = _median_time(lambda: encode_joint_trajectory(
+        names, '', 0, offsets, q, v, a), repeats)
+    baseline, _ = _median_time(with_rclpy, max(1, repeats // 2))
+    return [{'message': '10,001 points x 6 joints', 'ours_s': ours, 'rclpy_s': baseline,
+             'speedup': baseline / ours, 'bytes': len(data)}]
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(prog='jerk-planner-bench', description=__doc__)
     parser.add_argument('--repeats', type=int, default=7)
@@ -88,9 +115,14 @@ def main(argv=None):
                   f"{r['finite_difference_s'] * 1e3:.1f}", f"{r['speedup']:.1f}x",
                   f"{r['ours_objective']:.6g}", f"{r['finite_difference_objective']:.6g}",
                   f"{r['ours_status']} / {r['finite_difference_status']}"] for r in rows]))
+    messages = message_rows(args.repeats)
+    print('\nBuilding and serializing a trajectory message')
+    print(table(['message', 'numpy CDR [ms]', 'rclpy objects + serialize [ms]', 'ratio'],
+                [[r['message'], f"{r['ours_s'] * 1e3:.1f}", f"{r['rclpy_s'] * 1e3:.1f}",
+                  f"{r['speedup']:.0f}x"] for r in messages]))
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps({'solver': rows}, indent=2))
+    out.write_text(json.dumps({'solver': rows, 'messages': messages}, indent=2))
     print(f'\nwrote {out}')
     return 0
 
