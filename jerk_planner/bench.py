@@ -76,7 +76,7 @@ def solver_rows(repeats: int):
 
 
 def message_rows(repeats: int):
-    """A 10 s, 1 ms, 6-joint trajectory: numpy CDR against rclpy message objects."""
+    """Time a 10 s, 1 ms, 6-joint trajectory: numpy CDR against rclpy message objects."""
     from rclpy.serialization import serialize_message
     from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
     from builtin_interfaces.msg import Duration
