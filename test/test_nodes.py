@@ -254,3 +254,49 @@ def test_bag_folder_stays_inside_the_output_dir(tmp_path):
     for name in ('../escape', '/etc/bag', '.', '', 'a/../../b'):
         with pytest.raises(ValueError, match=r'bag_name: .* must name a folder inside'):
             confined_bag_directory(tmp_path, name)
+
+
+def test_generated_bad_and_good_messages_never_break_the_node(nodes):
+    """Hypothesis over PoseArray and JointTrajectory requests to the running planner."""
+    from hypothesis import given, HealthCheck, settings, strategies as st
+    finite = st.floats(-0.05, 0.05)
+    anything = st.one_of(finite, st.just(float('nan')), st.just(float('inf')))
+    pose = st.tuples(st.tuples(finite, finite, st.floats(0.40, 0.50) | anything),
+                     st.tuples(anything, anything, anything, st.floats(-2.0, 2.0)))
+    poses = st.lists(pose, min_size=0, max_size=5)
+    names = st.lists(st.sampled_from([f'leg_{i}' for i in range(1, 8)]), min_size=5,
+                     max_size=7)
+    joints = st.tuples(names, st.lists(st.lists(finite, min_size=5, max_size=7), min_size=1,
+                                       max_size=4), st.sampled_from(['', 'base_link', 'map']))
+    client = nodes.client
+
+    @settings(max_examples=25, deadline=None,
+              suppress_health_check=[HealthCheck.function_scoped_fixture])
+    @given(request=st.one_of(poses.map(lambda p: ('poses', p)), joints.map(
+        lambda j: ('joints', j))))
+    def check(request):
+        answers = client.acknowledgements + len(client.planner_messages)
+        plans = len(client.plans)
+        kind, data = request
+        if kind == 'poses':
+            message = pose_request(np.array([p for p, _ in data]).reshape(-1, 3),
+                                   np.array([q for _, q in data]).reshape(-1, 4))
+            client.poses.publish(message)
+        else:
+            joint_names, rows, frame = data
+            message = joint_request(joint_names, np.array([[0.0] * len(joint_names)]), 0.0)
+            from trajectory_msgs.msg import JointTrajectoryPoint
+            message.points = [JointTrajectoryPoint(positions=[float(v) for v in row])
+                              for row in rows]
+            message.header.frame_id = frame
+            client.joints.publish(message)
+        client.wait(lambda: client.acknowledgements + len(client.planner_messages) > answers,
+                    WAIT, 'an answer to every request')
+        if client.planner_messages and client.planner_messages[-1].startswith('request'):
+            assert 'rejected: ' in client.planner_messages[-1]
+        client.wait(lambda: len(client.plans) >= plans, WAIT, 'the plans to settle')
+        for plan in client.plans[plans:]:
+            assert_within_limits(plan)
+        assert nodes.planner.poll() is None
+
+    check()
