@@ -29,6 +29,7 @@ the last flushed chunk is read back by :func:`read_messages` (with ``truncated``
 from dataclasses import dataclass
 from pathlib import Path
 import struct
+import sys
 
 from mcap.exceptions import McapError
 from mcap.records import Channel, Message, Schema
@@ -189,14 +190,21 @@ def mcap_file(path) -> Path:
     return path
 
 
+#: Files larger than this report their reading progress on stderr.
+PROGRESS_BYTES = 16 * 1024 * 1024
+
+
 def read_messages(path, topics=None) -> BagContents:
     """
     Decode a bag's messages with mcap_ros2, record by record.
 
     Reading goes front to back, so a file without a footer (its writer was killed) is
-    read up to its last complete chunk and flagged ``truncated``.
+    read up to its last complete chunk and flagged ``truncated``. Large files report
+    their progress on stderr every 10 %.
     """
     file = mcap_file(path)
+    size = file.stat().st_size
+    reported = 0
     factory = DecoderFactory()
     schemas, channels, decoders = {}, {}, {}
     found, types = {}, {}
@@ -209,6 +217,9 @@ def read_messages(path, topics=None) -> BagContents:
                 elif isinstance(record, Channel):
                     channels[record.id] = record
                 elif isinstance(record, Message):
+                    if size > PROGRESS_BYTES and stream.tell() * 10 // size > reported:
+                        reported = stream.tell() * 10 // size
+                        print(f'{file.name}: {reported * 10} %', file=sys.stderr)
                     channel = channels[record.channel_id]
                     if topics is not None and channel.topic not in topics:
                         continue

@@ -201,3 +201,13 @@ def test_replay_reproduces_the_original_plans(tmp_path, geometry):
                                       [p.positions for p in b.points])
     run = analyze_bag(tmp_path / 'replayed', geometry).run
     assert run.times.size == len(recorded[0][1].points) + len(recorded[1][1].points) - 1
+
+
+def test_large_bags_report_progress(tmp_path, capsys, monkeypatch):
+    import jerk_planner.bag as bag_module
+    _, commanded, actual, _ = _known_errors(3000)
+    _write(tmp_path / 'bag', commanded, actual).close()
+    monkeypatch.setattr(bag_module, 'PROGRESS_BYTES', 1000)
+    analyze_bag(tmp_path / 'bag')
+    lines = [line for line in capsys.readouterr().err.splitlines() if line.endswith('%')]
+    assert lines and lines[-1].endswith('0 %') and len(lines) <= 10

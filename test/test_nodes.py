@@ -226,7 +226,8 @@ def test_killed_servo_leaves_a_bag_readable_to_its_last_flush(nodes, tmp_path, c
     import signal
     from jerk_planner.bag_analysis import analyze_bag
     env = isolated_environment(tmp_path / 'ros_log', int(os.environ['ROS_DOMAIN_ID']))
-    servo = start_node('mock_servo_node', ['-p', f'output_dir:={tmp_path}', '-p',
+    servo = start_node('mock_servo_node', ['--params-file', str(config_path('mock_servo.yaml')),
+                                           '-p', f'output_dir:={tmp_path}', '-p',
                                            'bag_name:=killed'], env, tmp_path / 'servo.log')
     names = [f'leg_{i}' for i in range(1, 7)]
     plans = len(nodes.client.plans)
