@@ -125,7 +125,10 @@ def send_until_acknowledged(client, publisher, message, timeout=DISCOVERY_TIMEOU
 
 
 def _execute(client, publisher, message, what, plans_before, timeout):
+    answers = len(client.planner_messages)
     send_until_acknowledged(client, publisher, message, timeout)
+    client.wait(lambda: len(client.planner_messages) > answers, timeout,
+                f"the planner's answer to {what}")
     client.wait(lambda: len(client.plans) > plans_before, timeout,
                 f'the plan of {what} (planner said: {client.planner_messages[-1:]})')
     received = plans_before + 1

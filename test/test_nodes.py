@@ -69,8 +69,12 @@ def assert_within_limits(message, period=0.001):
 
 
 def _send(nodes, publisher, message, plans_before):
+    """Send a request; wait for its plan and for the planner's diagnostics about it."""
+    answers = len(nodes.client.planner_messages)
     send_until_acknowledged(nodes.client, publisher, message, WAIT)
     nodes.client.wait(lambda: len(nodes.client.plans) > plans_before, WAIT, 'a plan')
+    nodes.client.wait(lambda: len(nodes.client.planner_messages) > answers, WAIT,
+                      "the planner's diagnostics (another topic, so maybe later)")
     return nodes.client.plans[-1]
 
 
