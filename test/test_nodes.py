@@ -305,3 +305,40 @@ def test_generated_bad_and_good_messages_never_break_the_node(nodes):
         assert nodes.planner.poll() is None
 
     check()
+
+
+def test_planners_on_different_domains_never_see_each_other(nodes, tmp_path):
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from diagnostic_msgs.msg import DiagnosticArray
+    from trajectory_msgs.msg import JointTrajectory
+    from jerk_planner.launch import wait_until
+    domain = int(os.environ['ROS_DOMAIN_ID']) % 100 + 1
+    env = isolated_environment(tmp_path / 'ros_log', domain)
+    other = start_node('planner_node', ['--params-file', PARAMS], env, tmp_path / 'other.log')
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain)
+    try:
+        node = rclpy.create_node('other_domain_client', context=context)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        answers = []
+        node.create_subscription(DiagnosticArray, '/diagnostics', answers.append, 10)
+        publisher = node.create_publisher(JointTrajectory, '/jerk_planner/joint_waypoints', 10)
+        before = (nodes.client.acknowledgements, len(nodes.client.plans))
+        names = [f'leg_{i}' for i in range(1, 7)]
+        request = joint_request(names, np.array([[0.0] * 6, [0.002] * 6]), 1.0)
+        assert wait_until(lambda: publisher.get_subscription_count() > 0, WAIT,
+                          lambda s: executor.spin_once(timeout_sec=s))
+        for _ in range(10):
+            publisher.publish(request)
+            if wait_until(lambda: answers, 2.0, lambda s: executor.spin_once(timeout_sec=s)):
+                break
+        assert answers, 'the planner on the other domain did not answer'
+        wait_until(lambda: False, 1.0, nodes.client.spin)  # a window to observe absence
+        # This domain's planner acknowledges every request it receives: it got none.
+        assert (nodes.client.acknowledgements, len(nodes.client.plans)) == before
+        assert nodes.client.node.count_publishers('/jerk_planner/joint_waypoints') == 1
+    finally:
+        rclpy.try_shutdown(context=context)
+        stop_node(other)
