@@ -36,11 +36,6 @@ def jerk_integral(spline: KnotSpline) -> float:
     return float(np.sum(np.diff(spline.accelerations, axis=0)**2 / spline.intervals[:, None]))
 
 
-def jerk_integral_per_joint(spline: KnotSpline) -> np.ndarray:
-    """Integral of squared jerk for each joint, shape (N,)."""
-    return np.sum(np.diff(spline.accelerations, axis=0)**2 / spline.intervals[:, None], axis=0)
-
-
 def jerk_integral_gradient(spline: KnotSpline, sensitivity: SplineSensitivity) -> np.ndarray:
     """d/dh of :func:`jerk_integral`, shape (n-1,)."""
     h = spline.intervals

@@ -124,11 +124,6 @@ class Plan:
         """Positions of the virtual knots, shape (N, 2) (more columns for a plan in parts)."""
         return self.spline.positions[list(self.virtual_knots)].T
 
-    @property
-    def real_knots(self) -> np.ndarray:
-        """Return the indices of the knots that are the request's via points."""
-        return np.setdiff1d(np.arange(self.spline.times.size), self.virtual_knots)
-
     def samples(self) -> Samples:
         return sample(self.spline, self.problem.servo_period)
 
@@ -177,10 +172,6 @@ def proportional_intervals(problem: Problem, duration: float = 1.0) -> np.ndarra
     else:
         shares = np.concatenate([[travel[0] / 2] * 2, travel[1:-1], [travel[-1] / 2] * 2])
     return duration * shares / shares.sum()
-
-
-def uniform_intervals(problem: Problem, duration: float) -> np.ndarray:
-    return np.full(problem.interval_count, duration / problem.interval_count)
 
 
 class _LimitRows:

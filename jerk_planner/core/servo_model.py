@@ -153,34 +153,3 @@ class ServoModel:
         self.state = self.state @ self._a.T + applied[:, None] * self._b[None, :]
         np.clip(self.state[:, 1], -p.velocity_limit, p.velocity_limit, out=self.state[:, 1])
         return ServoStep(self.positions, self.velocities, force, applied)
-
-
-def simulate(parameters: ActuatorParameters, period, positions, velocities, accelerations):
-    """
-    Track sampled commands from rest at the first position (faster than real time).
-
-    Parameters
-    ----------
-    parameters : ActuatorParameters
-        The legs' actuator model.
-    period : float
-        Servo period, s.
-    positions, velocities, accelerations : ndarray, shape (k, legs)
-        The command at each servo instant.
-
-    Returns
-    -------
-    actual_positions, actual_velocities, commanded_forces, applied_forces :
-        ndarrays of shape (k, legs); row i is the state after tracking command row i for one
-        period, row 0 the initial state (zero force).
-
-    """
-    model = ServoModel(parameters, period, positions[0])
-    count, legs = positions.shape
-    out = [np.zeros((count, legs)) for _ in range(4)]
-    out[0][0], out[1][0] = model.positions, model.velocities
-    for i in range(1, count):
-        step = model.step(positions[i - 1], velocities[i - 1], accelerations[i - 1])
-        out[0][i], out[1][i] = step.actual_position, step.actual_velocity
-        out[2][i], out[3][i] = step.commanded_force, step.applied_force
-    return tuple(out)
