@@ -8,6 +8,7 @@ mock_servo:
     # bag_name: defaults to the UTC start time, e.g. 20261213T194504Z
     settle_time: 0.5           # s logged after a trajectory ends
     flush_period: 0.25         # s; the most a killed servo loses from its bag
+    max_command_jump: 0.001    # m; a trajectory that would jump the command more is refused
     actuator:
       motor_mass: 20.0         # kg, motor side (rotor inertia through the screw)
       load_mass: 30.0          # kg, the leg's share of the payload

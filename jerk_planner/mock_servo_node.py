@@ -92,6 +92,11 @@ class MockServoNode(Node):
         bag_name = self.declare_parameter('bag_name', default_name, ParameterDescriptor(
             description='bag folder name inside output_dir (default: UTC time)',
             read_only=True)).value
+        self.max_command_jump = self.declare_parameter(
+            'max_command_jump', 0.001, ParameterDescriptor(
+                description='largest jump of the command a new trajectory may cause at its '
+                            'takeover, m; beyond it the trajectory is refused',
+                read_only=True)).value
         self.settle_time = self.declare_parameter('settle_time', 0.5, ParameterDescriptor(
             description='how long to keep logging after a trajectory ends, s',
             read_only=True)).value
@@ -110,6 +115,7 @@ class MockServoNode(Node):
         self.next_step_ns = None
         self.command = None
         self.trajectories_received = 0
+        self.trajectories_refused = 0
         self.samples_logged = 0
         self.create_subscription(JointTrajectory, TRAJECTORY_TOPIC, self._on_trajectory,
                                  LATCHED, raw=True)
@@ -162,7 +168,7 @@ class MockServoNode(Node):
 
     def _command_at(self, time_ns):
         while self.queued and self.queued[0].stamp_ns <= time_ns:
-            self.trajectory = self.queued.pop(0)
+            self._take_over(self.queued.pop(0), time_ns)
         trajectory = self.trajectory
         if trajectory is None or time_ns < trajectory.stamp_ns:
             return self.command, False
@@ -173,6 +179,20 @@ class MockServoNode(Node):
             return (last, np.zeros_like(last), np.zeros_like(last)), logging
         return (trajectory.positions[index], trajectory.velocities[index],
                 trajectory.accelerations[index]), logging
+
+    def _take_over(self, candidate, time_ns):
+        """Switch to ``candidate`` unless its command at ``time_ns`` jumps from the current."""
+        index = min(int(round((time_ns - candidate.stamp_ns) / self.period_ns)),
+                    candidate.positions.shape[0] - 1)
+        jump = float(np.max(np.abs(candidate.positions[index] - self.command[0])))
+        if self.trajectory is not None and jump > self.max_command_jump:
+            self.trajectories_refused += 1
+            self.get_logger().error(
+                f'refused a trajectory: its command at takeover is {jump * 1e3:.3f} mm from '
+                f'the current one (max_command_jump {self.max_command_jump * 1e3:g} mm); '
+                'holding the current command')
+            return
+        self.trajectory = candidate
 
     def _tick(self):
         if self.model is None:
@@ -205,6 +225,7 @@ class MockServoNode(Node):
             'mock_servo: execution', DiagnosticStatus.OK,
             'executing' if self.executing() else 'idle',
             {'trajectories_received': self.trajectories_received,
+             'trajectories_refused': self.trajectories_refused,
              'samples_logged': self.samples_logged, 'bag': str(self.bag.directory)})
         array = DiagnosticArray(status=[status])
         array.header.stamp = self.get_clock().now().to_msg()

@@ -187,6 +187,28 @@ def test_replanning_mid_motion_keeps_the_command_continuous(nodes):
     assert_within_limits(second)
 
 
+def test_servo_refuses_a_trajectory_that_would_jump(nodes):
+    """E.g. from a restarted planner that does not know where the servo is."""
+    from jerk_planner.cdr import encode_joint_trajectory
+    from jerk_planner.planner_node import LATCHED
+    from trajectory_msgs.msg import JointTrajectory
+    client = nodes.client
+    client.wait(lambda: client.servo.get('state') == 'idle', WAIT, 'the servo to hold')
+    held = np.array(client.plans[-1].points[-1].positions)
+    refused = int(client.servo.get('trajectories_refused', 0))
+    publisher = client.node.create_publisher(JointTrajectory, '/jerk_planner/joint_trajectory',
+                                             LATCHED)
+    client.wait(lambda: publisher.get_subscription_count() > 1, WAIT, 'the servo')
+    start = client.node.get_clock().now().nanoseconds + 200_000_000
+    far = np.tile(held + 0.005, (101, 1))
+    publisher.publish(encode_joint_trajectory([f'leg_{i}' for i in range(1, 7)], 'base_link',
+                                              start, np.arange(101) * 1_000_000, far,
+                                              np.zeros_like(far), np.zeros_like(far)))
+    client.wait(lambda: int(client.servo.get('trajectories_refused', 0)) > refused, WAIT,
+                'the servo to refuse the jump')
+    client.node.destroy_publisher(publisher)
+
+
 def test_servo_bag_reads_back_with_two_independent_readers(nodes):
     nodes.client.wait(lambda: nodes.client.servo.get('state') == 'idle', WAIT,
                       'the servo to finish')
