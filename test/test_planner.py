@@ -143,3 +143,15 @@ def test_every_feasible_plan_holds_its_limits_on_dense_samples(
     if mode is Mode.FIXED_TIME and time_factor < 0.99 and at_rest:
         assert result.status is PlanStatus.INFEASIBLE
         assert result.min_feasible_time > problem.execution_time
+
+
+@pytest.mark.parametrize('iterations', [1, 3])
+def test_an_exhausted_iteration_budget_never_yields_an_unverified_plan(case_a, iterations):
+    from jerk_planner.core.sqp import SolverOptions
+    result = plan(case_a, options=SolverOptions(max_iterations=iterations,
+                                                activation_rounds=1))
+    assert result.status in set(PlanStatus)
+    if result.feasible:
+        assert_within_limits_on_samples(result)
+    else:
+        assert result.message
