@@ -38,7 +38,7 @@ class CommandError(Exception):
 
 
 def _write_csv(plan, path):
-    samples = plan.samples()
+    samples = plan.samples
     names = plan.problem.joint_names
     kinds = ('position', 'velocity', 'acceleration', 'jerk')
     header = ['time'] + [f'{kind}_{name}' for kind in kinds for name in names]

@@ -93,7 +93,7 @@ def run(out_dir, params=None) -> dict:
     plan = plan_request(settings, strokes, cycle=0.02)
     if not plan.feasible:
         raise RuntimeError(f'the jerk-optimal plan failed: {plan.message}')
-    candidates = {'jerk_optimal': plan.samples(),
+    candidates = {'jerk_optimal': plan.samples,
                   'cubic_spline': cubic_spline_samples(times, strokes, period)}
     actuator = ActuatorParameters()
     results = {}

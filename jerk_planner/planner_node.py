@@ -48,7 +48,6 @@ from .core.planner_settings import DEFAULTS, DESCRIPTIONS, PlannerSettings, READ
 from .core.poses import PLATFORM_KEYS
 from .core.problem import ProblemError
 from .core.request import MotionState, plan_request
-from .core.sampling import sample
 from .core.stewart import check_reachable, KinematicsError
 from .messages import diagnostic_status, NANOSECONDS
 from .waypoint_messages import joint_waypoints_from_message, poses_from_message
@@ -276,7 +275,7 @@ class PlannerNode(Node):
 
     def _messages(self, result, stamp, settings):
         """Serialize the servo-period and the knot JointTrajectory of a plan at ``stamp``."""
-        samples = sample(result.spline, settings.servo_period)
+        samples = result.samples
         period_ns = int(round(settings.servo_period * NANOSECONDS))
         offsets = np.arange(samples.times.size, dtype=np.int64) * period_ns
         offsets[-1] = int(round(samples.times[-1] * NANOSECONDS))

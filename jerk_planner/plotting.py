@@ -41,7 +41,7 @@ def plot_plan(plan, path, title: str = '', unit: str = 'unit') -> Path:
     ``unit`` names the position unit in the axis labels (e.g. ``deg``, ``mm``, ``m``).
     """
     plt = _pyplot()
-    samples = plan.samples()
+    samples = plan.samples
     limits = plan.problem.limits.as_rows()
     figure, axes = plt.subplots(4, 1, sharex=True, figsize=(9, 10))
     panels = ((samples.positions, f'position [{unit}]', None),

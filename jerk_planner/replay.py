@@ -82,12 +82,12 @@ def replay(bag, params, out_dir) -> Path:
     out = Path(out_dir)
     writer = open_servo_bag(out)
     write_limits(writer, START_NS, settings.limits, f'replay of {bag} with {params}')
-    first = plans[0].samples()
+    first = plans[0].samples
     model = ServoModel(ActuatorParameters(), settings.servo_period, first.positions[0])
     period_ns = int(round(settings.servo_period * 1e9))
     time_ns = START_NS
     for result in plans:
-        samples = result.samples()
+        samples = result.samples
         write_trajectory(writer, time_ns, settings.joint_names, settings.frame_id, samples)
         for k in range(samples.times.size - 1):
             command = (samples.positions[k], samples.velocities[k], samples.accelerations[k])

@@ -189,7 +189,7 @@ def test_replay_reproduces_the_original_plans(tmp_path, geometry):
                          cycle=settings.instruction_cycle)
     second = plan_request(settings, joints, start=MotionState.of_plan(first, float('inf')))
     for k, result in enumerate((first, second)):
-        write_trajectory(original, START + k * 10**9, NAMES, 'base_link', result.samples())
+        write_trajectory(original, START + k * 10**9, NAMES, 'base_link', result.samples)
     original.close()
     replay(tmp_path / 'original', params, tmp_path / 'replayed')
     recorded = read_messages(tmp_path / 'original').topics['/jerk_planner/joint_trajectory']

@@ -52,7 +52,7 @@ class CaseReport:
 
     def means(self, which: str = 'ours') -> dict:
         """Time means of |v|, |a|, |j| per joint over the servo-period samples."""
-        samples = getattr(self, which).samples()
+        samples = getattr(self, which).samples
         return {name: np.mean(np.abs(values), axis=0) for name, values in
                 (('velocity', samples.velocities), ('acceleration', samples.accelerations),
                  ('jerk', samples.jerks))}

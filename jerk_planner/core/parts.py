@@ -42,6 +42,7 @@ from scipy.interpolate import CubicSpline
 
 from .planner import Plan, plan, PlanStatus, proportional_intervals
 from .problem import Boundary, Mode, Problem, ProblemError
+from .sampling import sample, sampled_peaks, within_limits
 from .spline import KnotSpline
 from .sqp import SolverOptions
 
@@ -153,12 +154,14 @@ def _joined(problem, parts, started):
                         np.vstack([parts[0].spline.accelerations[:1]]
                                   + [p.spline.accelerations[1:] for p in parts]))
     virtual = tuple(int(o + k) for o, p in zip(offsets, parts) for k in p.virtual_knots)
-    peaks = np.max([p.peaks.values for p in parts], axis=0)
-    ratios = peaks / problem.limits.as_rows()
-    worst = ratios.max(axis=1)
-    message = (f'fixed_time T={spline.duration:g} s in {len(parts)} parts, peak ratios '
-               f'v {worst[0]:.3f}, a {worst[1]:.3f}, j {worst[2]:.3f}')
-    return Plan(problem, PlanStatus.OK, spline, sum(p.objective for p in parts),
-                dataclasses.replace(parts[0].peaks, values=peaks, ratios=ratios),
+    samples = sample(spline, problem.servo_period)
+    peaks = sampled_peaks(samples, problem.limits)
+    worst = peaks.ratios.max(axis=1)
+    status, message = PlanStatus.OK, (
+        f'fixed_time T={spline.duration:g} s in {len(parts)} parts, peak ratios '
+        f'v {worst[0]:.3f}, a {worst[1]:.3f}, j {worst[2]:.3f}')
+    if not within_limits(peaks):
+        status, message = PlanStatus.NOT_CONVERGED, f'verification failed: {message}'
+    return Plan(problem, status, spline, sum(p.objective for p in parts), peaks, samples,
                 sum(p.iterations for p in parts), time.perf_counter() - started, message,
                 virtual_knots=virtual)

@@ -73,7 +73,9 @@ class Plan:
     objective : float
         Sum over joints of the integral of squared jerk (paper Eq. 15), units^2/s^5.
     peaks : Peaks
-        Largest |v|, |a|, |j| per joint on the samples at the servo period.
+        Largest |v|, |a|, |j| per joint on ``samples``.
+    samples : Samples
+        The trajectory at the servo period, computed once when the plan was verified.
     iterations : int
         SQP iterations over all phases.
     solve_time_s : float
@@ -96,6 +98,7 @@ class Plan:
     spline: KnotSpline
     objective: float
     peaks: Peaks
+    samples: Samples
     iterations: int
     solve_time_s: float
     message: str
@@ -123,9 +126,6 @@ class Plan:
     def virtual_points(self) -> np.ndarray:
         """Positions of the virtual knots, shape (N, 2) (more columns for a plan in parts)."""
         return self.spline.positions[list(self.virtual_knots)].T
-
-    def samples(self) -> Samples:
-        return sample(self.spline, self.problem.servo_period)
 
     def to_dict(self) -> dict:
         """Return the plan as plain JSON types (the ``--json`` output of the CLI)."""
@@ -257,10 +257,6 @@ def _solve_with_active_rows(rows: _LimitRows, solve, y0, options):
             break
         y0 = result.x
     return SqpResult(result.x, result.converged, iterations, result.message)
-
-
-def _evaluate_peaks(spline: KnotSpline, problem: Problem) -> Peaks:
-    return sampled_peaks(sample(spline, problem.servo_period), problem.limits)
 
 
 def _exactly_feasible(spline: KnotSpline, problem: Problem) -> bool:
@@ -505,13 +501,14 @@ def _describe_peaks(peaks: Peaks) -> str:
 
 
 def _finish(problem, spline, status, iterations, started, message, **extra) -> Plan:
-    peaks = _evaluate_peaks(spline, problem)
+    samples = sample(spline, problem.servo_period)
+    peaks = sampled_peaks(samples, problem.limits)
     if status is PlanStatus.OK and not within_limits(peaks):
         limit, joint, ratio = peaks.worst()
         status = PlanStatus.NOT_CONVERGED
         message = (f'verification failed: {limit} of {problem.joint_names[joint]} reaches '
                    f'{ratio:.6f} of its limit on the {problem.servo_period:g} s samples')
-    plan = Plan(problem, status, spline, jerk_integral(spline), peaks, iterations,
+    plan = Plan(problem, status, spline, jerk_integral(spline), peaks, samples, iterations,
                 time.perf_counter() - started, message, **extra)
     logger.debug('plan: %s', plan.message)
     return plan

@@ -31,7 +31,6 @@ import numpy as np
 from .parts import plan_in_parts
 from .planner import Plan, plan, PlanStatus
 from .problem import Boundary, Mode, Problem, ProblemError
-from .sampling import sample
 from .sqp import SolverOptions
 
 
@@ -162,7 +161,7 @@ def _check_strokes(result, settings):
     geometry = settings.platform
     if not result.feasible or geometry is None:
         return result
-    positions = sample(result.spline, settings.servo_period).positions
+    positions = result.samples.positions
     for bound, name, bad in ((geometry.stroke_max, 'stroke_max', positions > geometry.stroke_max),
                              (geometry.stroke_min, 'stroke_min', positions < geometry.stroke_min)):
         if np.any(bad):
