@@ -21,6 +21,7 @@ two periods at the 20 ms instruction cycle) as poses; waits for the servo to fin
 stops both nodes with SIGINT, reads the bag back and prints a summary.
 """
 
+import os
 from pathlib import Path
 
 
@@ -142,9 +143,7 @@ def run(out_dir) -> Path:
     """Run the demo; return the bag directory. Raises DemoError on any failure."""
     out_dir = Path(out_dir)
     env = isolated_environment(out_dir / 'ros_log')
-    import os
-    os.environ.update({k: env[k] for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE',
-                                           'ROS_LOG_DIR', 'AMENT_PREFIX_PATH')})
+    os.environ.update(env)  # this process's own client joins the same domain
     print(f'ROS_DOMAIN_ID={env["ROS_DOMAIN_ID"]}, discovery on localhost only')
     params = str(config_path('stewart_platform.yaml'))
     planner = start_node('planner_node', ['--params-file', params], env, out_dir / 'planner.log')
