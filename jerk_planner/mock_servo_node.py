@@ -30,7 +30,7 @@ goes on (or the servo holds its last command); one whose start is already past i
 from the offset it has reached.
 """
 
-from dataclasses import dataclass, fields
+from dataclasses import fields
 from datetime import datetime, timezone
 from pathlib import Path
 import signal
@@ -48,25 +48,11 @@ from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
+from .core.execution import SampledTrajectory, TrajectoryExecutor
 from .core.servo_model import ActuatorParameters, ServoModel
 from .messages import diagnostic_status, NANOSECONDS, time_nanoseconds
 from .planner_node import LATCHED
 from .servo_log import open_servo_bag, RAW_TOPICS, TRAJECTORY_TOPIC, write_step
-
-
-@dataclass(frozen=True)
-class _Trajectory:
-    stamp_ns: int
-    names: list
-    positions: np.ndarray
-    velocities: np.ndarray
-    accelerations: np.ndarray
-
-    period_ns: int
-
-    @property
-    def end_ns(self):
-        return self.stamp_ns + (self.positions.shape[0] - 1) * self.period_ns
 
 
 def confined_bag_directory(root, name) -> Path:
@@ -110,12 +96,10 @@ class MockServoNode(Node):
         self.period_ns = int(round(self.period * NANOSECONDS))
         self.bag = open_servo_bag(confined_bag_directory(output_dir, bag_name), flush_period)
         self.model = None
-        self.trajectory = None
-        self.queued = []
+        self.execution = TrajectoryExecutor(int(self.settle_time * NANOSECONDS),
+                                            self.max_command_jump)
         self.next_step_ns = None
-        self.command = None
         self.trajectories_received = 0
-        self.trajectories_refused = 0
         self.samples_logged = 0
         self.create_subscription(JointTrajectory, TRAJECTORY_TOPIC, self._on_trajectory,
                                  LATCHED, raw=True)
@@ -144,88 +128,56 @@ class MockServoNode(Node):
         if not message.points:
             self.get_logger().warning('ignored an empty trajectory')
             return
-        trajectory = _Trajectory(
-            time_nanoseconds(message.header.stamp), list(message.joint_names),
+        trajectory = SampledTrajectory(
+            time_nanoseconds(message.header.stamp), tuple(message.joint_names),
             np.array([p.positions for p in message.points]),
             np.array([p.velocities for p in message.points]),
             np.array([p.accelerations for p in message.points]), self.period_ns)
         self.trajectories_received += 1
         if self.model is None:
             self.model = ServoModel(self.actuator, self.period, trajectory.positions[0])
-            self.command = (trajectory.positions[0], np.zeros(len(trajectory.names)),
-                            np.zeros(len(trajectory.names)))
             self.next_step_ns = trajectory.stamp_ns - (
                 -(-(trajectory.stamp_ns - now) // self.period_ns)) * self.period_ns
         if trajectory.stamp_ns < now:
             late = (now - trajectory.stamp_ns) / 1e6
             self.get_logger().warning(f'trajectory start is {late:.1f} ms in the past: '
                                       'executing from that offset')
-        self.queued = sorted(
-            [t for t in self.queued if t.stamp_ns < trajectory.stamp_ns] + [trajectory],
-            key=lambda t: t.stamp_ns)
-        if self.trajectory is None:
-            self.trajectory = self.queued.pop(0)
-
-    def _command_at(self, time_ns):
-        while self.queued and self.queued[0].stamp_ns <= time_ns:
-            self._take_over(self.queued.pop(0), time_ns)
-        trajectory = self.trajectory
-        if trajectory is None or time_ns < trajectory.stamp_ns:
-            return self.command, False
-        index = int(round((time_ns - trajectory.stamp_ns) / self.period_ns))
-        logging = time_ns <= trajectory.end_ns + self.settle_time * NANOSECONDS
-        if index >= trajectory.positions.shape[0]:
-            last = trajectory.positions[-1]
-            return (last, np.zeros_like(last), np.zeros_like(last)), logging
-        return (trajectory.positions[index], trajectory.velocities[index],
-                trajectory.accelerations[index]), logging
-
-    def _take_over(self, candidate, time_ns):
-        """Switch to ``candidate`` unless its command at ``time_ns`` jumps from the current."""
-        index = min(int(round((time_ns - candidate.stamp_ns) / self.period_ns)),
-                    candidate.positions.shape[0] - 1)
-        jump = float(np.max(np.abs(candidate.positions[index] - self.command[0])))
-        if self.trajectory is not None and jump > self.max_command_jump:
-            self.trajectories_refused += 1
-            self.get_logger().error(
-                f'refused a trajectory: its command at takeover is {jump * 1e3:.3f} mm from '
-                f'the current one (max_command_jump {self.max_command_jump * 1e3:g} mm); '
-                'holding the current command')
-            return
-        self.trajectory = candidate
+        self.execution.offer(trajectory)
 
     def _tick(self):
         if self.model is None:
             return
         now = self.get_clock().now().nanoseconds
+        refusals = len(self.execution.refusals)
         while self.next_step_ns <= now:
-            command, logging = self._command_at(self.next_step_ns)
+            command, logging = self.execution.command_at(self.next_step_ns)
             step = self.model.step(*command)
-            self.command = (command[0], np.zeros_like(command[0]), np.zeros_like(command[0]))
             if logging:
-                self._log(self.next_step_ns, command, step)
+                feedforward = self.model.feedforward_force(command[1], command[2])
+                write_step(self.bag, self.next_step_ns, self.execution.current.names, command,
+                           feedforward, step)
+                self.samples_logged += 1
             self.next_step_ns += self.period_ns
-        state = JointState(name=self.trajectory.names, position=self.model.positions.tolist(),
+        for jump in self.execution.refusals[refusals:]:
+            self.get_logger().error(
+                f'refused a trajectory: its command at takeover is {jump * 1e3:.3f} mm from '
+                f'the current one (max_command_jump {self.max_command_jump * 1e3:g} mm); '
+                'holding the current command')
+        state = JointState(name=list(self.execution.current.names),
+                           position=self.model.positions.tolist(),
                            velocity=self.model.velocities.tolist())
         state.header.stamp = self.get_clock().now().to_msg()
         self.state_publisher.publish(state)
 
-    def _log(self, time_ns, command, step):
-        feedforward = self.model.feedforward_force(command[1], command[2])
-        write_step(self.bag, time_ns, self.trajectory.names, command, feedforward, step)
-        self.samples_logged += 1
-
     def executing(self) -> bool:
-        trajectory = self.trajectory
-        return trajectory is not None and self.next_step_ns is not None and (
-            self.next_step_ns <= trajectory.end_ns + self.settle_time * NANOSECONDS)
+        return self.next_step_ns is not None and self.execution.executing(self.next_step_ns)
 
     def _publish_status(self):
         status = diagnostic_status(
             'mock_servo: execution', DiagnosticStatus.OK,
             'executing' if self.executing() else 'idle',
             {'trajectories_received': self.trajectories_received,
-             'trajectories_refused': self.trajectories_refused,
+             'trajectories_refused': len(self.execution.refusals),
              'samples_logged': self.samples_logged, 'bag': str(self.bag.directory)})
         array = DiagnosticArray(status=[status])
         array.header.stamp = self.get_clock().now().to_msg()
