@@ -44,6 +44,7 @@ class Client:
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
         from geometry_msgs.msg import PoseArray
+        from nav_msgs.msg import Path
         from trajectory_msgs.msg import JointTrajectory
         from .planner_node import LATCHED
         self.rclpy = rclpy
@@ -52,6 +53,7 @@ class Client:
         self.joints = self.node.create_publisher(JointTrajectory, '/jerk_planner/joint_waypoints',
                                                  10)
         self.poses = self.node.create_publisher(PoseArray, '/jerk_planner/waypoints', 10)
+        self.path = self.node.create_publisher(Path, '/jerk_planner/path', 10)
         self.plans = []
         self.servo = {}
         self.planner_messages = []
@@ -89,6 +91,30 @@ def joint_request(names, waypoints, duration):
     message.header.frame_id = 'base_link'
     message.points = [JointTrajectoryPoint(positions=row.tolist()) for row in waypoints]
     message.points[-1].time_from_start = duration_message(int(round(duration * 1e9)))
+    return message
+
+
+def timed_joint_request(names, waypoints, times):
+    """A JointTrajectory whose every point has its nominal time_from_start (s)."""
+    from .messages import duration_message
+    message = joint_request(names, waypoints, times[-1])
+    for point, time in zip(message.points, times):
+        point.time_from_start = duration_message(int(round(time * 1e9)))
+    return message
+
+
+def path_request(positions, quaternions, times, frame_id='base_link'):
+    """A nav_msgs/Path whose pose stamps are ``times`` (s) after its header stamp of 0."""
+    from geometry_msgs.msg import PoseStamped
+    from nav_msgs.msg import Path
+    message = Path()
+    message.header.frame_id = frame_id
+    for pose, time in zip(pose_request(positions, quaternions).poses, times):
+        stamped = PoseStamped(pose=pose)
+        stamped.header.frame_id = frame_id
+        nanoseconds = int(round(time * 1e9))
+        stamped.header.stamp.sec, stamped.header.stamp.nanosec = divmod(nanoseconds, 10**9)
+        message.poses.append(stamped)
     return message
 
 

@@ -15,12 +15,13 @@
 """
 The ``planner`` node (node name ``jerk_planner``): waypoints in, jerk-optimal trajectory out.
 
-Subscribes ``~/waypoints`` (geometry_msgs/PoseArray, platform poses in ``frame_id``) and
-``~/joint_waypoints`` (trajectory_msgs/JointTrajectory, positions only, joints matched by
-name); publishes ``~/joint_trajectory`` (every servo period) and ``~/knot_trajectory``
-(the knots) with RELIABLE + TRANSIENT_LOCAL QoS, depth 1, and ``/diagnostics``; serves
-``~/replan`` (std_srvs/Trigger). Planning runs on a worker thread, the newest request
-first, so parameter and replan services stay responsive.
+Subscribes ``~/waypoints`` (geometry_msgs/PoseArray, platform poses in ``frame_id``),
+``~/path`` (nav_msgs/Path, poses whose stamps give their nominal times) and
+``~/joint_waypoints`` (trajectory_msgs/JointTrajectory, positions with optional
+time_from_start, joints matched by name); publishes ``~/joint_trajectory`` (every servo
+period) and ``~/knot_trajectory`` (the knots) with RELIABLE + TRANSIENT_LOCAL QoS,
+depth 1, and ``/diagnostics``; serves ``~/replan`` (std_srvs/Trigger). Planning runs on a
+worker thread, the newest request first, so parameter and replan services stay responsive.
 """
 
 import array
@@ -31,6 +32,7 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseArray
+from nav_msgs.msg import Path
 import numpy as np
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
@@ -50,7 +52,8 @@ from .core.problem import ProblemError
 from .core.request import MotionState, plan_request
 from .core.stewart import check_reachable, KinematicsError
 from .messages import diagnostic_status, NANOSECONDS
-from .waypoint_messages import joint_waypoints_from_message, poses_from_message
+from .waypoint_messages import (joint_waypoints_from_message, path_from_message,
+                                poses_from_message)
 
 LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                      reliability=ReliabilityPolicy.RELIABLE,
@@ -71,6 +74,7 @@ class _Request:
     source: str
     future: Future | None = None
     cycle: float = 0.0
+    times: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -95,6 +99,7 @@ class PlannerNode(Node):
                                                     LATCHED)
         self.diagnostics_publisher = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_subscription(PoseArray, '~/waypoints', self._on_poses, 10)
+        self.create_subscription(Path, '~/path', self._on_path, 10)
         self.create_subscription(JointTrajectory, '~/joint_waypoints', self._on_joints, 10)
         self.create_service(Trigger, '~/replan', self._on_replan,
                             callback_group=ReentrantCallbackGroup())
@@ -141,22 +146,29 @@ class PlannerNode(Node):
         return SetParametersResult(successful=True)
 
     def _on_poses(self, message):
+        self._on_pose_message(message, 'waypoints', poses_from_message)
+
+    def _on_path(self, message):
+        self._on_pose_message(message, 'path', path_from_message)
+
+    def _on_pose_message(self, message, source, translate):
         settings = self.settings
         try:
             if settings.platform is None:
-                raise ProblemError('waypoints: no platform geometry configured (platform.*)')
+                raise ProblemError(f'{source}: no platform geometry configured (platform.*)')
             if message.header.frame_id and message.header.frame_id != settings.frame_id:
                 raise ProblemError(f'header.frame_id: {message.header.frame_id!r} is not the '
                                    f'configured frame {settings.frame_id!r}')
             if len(message.poses) > settings.max_waypoints:
-                raise ProblemError(f'waypoints: {len(message.poses)} poses exceed '
+                raise ProblemError(f'{source}: {len(message.poses)} poses exceed '
                                    f'max_waypoints {settings.max_waypoints}')
-            positions, quaternions = poses_from_message(message)
+            positions, quaternions, *times = translate(message)
             strokes = check_reachable(settings.platform, positions, quaternions)
         except (ProblemError, KinematicsError) as error:
             self._report_rejected(str(error))
             return
-        self._submit(_Request(strokes, None, 'waypoints', cycle=settings.instruction_cycle))
+        self._submit(_Request(strokes, None, source, cycle=settings.instruction_cycle,
+                              times=times[0] if times else None))
 
     def _on_joints(self, message):
         settings = self.settings
@@ -164,11 +176,12 @@ class PlannerNode(Node):
             if message.header.frame_id and message.header.frame_id != settings.frame_id:
                 raise ProblemError(f'header.frame_id: {message.header.frame_id!r} is not the '
                                    f'configured frame {settings.frame_id!r}')
-            waypoints, duration = joint_waypoints_from_message(message, settings.joint_names)
+            waypoints, duration, times = joint_waypoints_from_message(message,
+                                                                      settings.joint_names)
         except ProblemError as error:
             self._report_rejected(str(error))
             return
-        self._submit(_Request(waypoints, duration, 'joint_waypoints'))
+        self._submit(_Request(waypoints, duration, 'joint_waypoints', times=times))
 
     def _on_replan(self, request, response):
         with self._condition:
@@ -178,7 +191,8 @@ class PlannerNode(Node):
             response.message = 'no waypoints received yet'
             return response
         future = Future()
-        self._submit(_Request(last.waypoints, last.duration, 'replan', future, last.cycle))
+        self._submit(_Request(last.waypoints, last.duration, 'replan', future, last.cycle,
+                              last.times))
         try:
             response.success, response.message = future.result(timeout=60.0)
         except TimeoutError:
@@ -239,7 +253,7 @@ class PlannerNode(Node):
             stamp, start = self._takeover(settings, lead)
             started = time.monotonic()
             result = plan_request(settings, request.waypoints, request.duration, start,
-                                  cycle=request.cycle)
+                                  cycle=request.cycle, times=request.times)
             if not result.feasible:
                 return result, stamp, None
             messages = self._messages(result, stamp, settings)
@@ -298,6 +312,8 @@ class PlannerNode(Node):
                   'peak_ratio.jerk': ratios[2]}
         if result.min_feasible_time is not None:
             values['min_feasible_time'] = result.min_feasible_time
+        if result.max_retiming is not None:
+            values['max_retiming'] = result.max_retiming
         for kind, limit in zip(('velocity', 'acceleration', 'jerk'),
                                result.problem.limits.as_rows()):
             values[f'limits.{kind}'] = ','.join(f'{v:.9g}' for v in limit)

@@ -35,14 +35,16 @@ from .core.request import MotionState, plan_request
 from .core.servo_model import ActuatorParameters, ServoModel
 from .core.stewart import check_reachable
 from .servo_log import open_servo_bag, write_limits, write_step, write_trajectory
-from .waypoint_messages import joint_waypoints_from_message, poses_from_message
+from .waypoint_messages import (joint_waypoints_from_message, path_from_message,
+                                poses_from_message)
 
-REQUEST_TOPICS = ('/jerk_planner/waypoints', '/jerk_planner/joint_waypoints')
+REQUEST_TOPICS = ('/jerk_planner/waypoints', '/jerk_planner/joint_waypoints',
+                  '/jerk_planner/path')
 START_NS = 1_700_000_000 * 1_000_000_000
 
 
 def recorded_requests(bag, settings):
-    """Return the bag's requests in log order: (waypoints, duration or None, cycle)."""
+    """Return the bag's requests in log order: (waypoints, duration, cycle, times)."""
     contents = read_messages(bag, REQUEST_TOPICS)
     entries = sorted((time, topic, message) for topic in REQUEST_TOPICS
                      for time, message in contents.topics.get(topic, []))
@@ -50,15 +52,20 @@ def recorded_requests(bag, settings):
         raise BagError(f'{contents.path}: no recorded requests on {", ".join(REQUEST_TOPICS)}')
     requests = []
     for _, topic, message in entries:
+        if topic != REQUEST_TOPICS[1] and settings.platform is None:
+            raise BagError('replay: the bag has poses but the parameters have no platform')
         if topic == REQUEST_TOPICS[0]:
-            if settings.platform is None:
-                raise BagError('replay: the bag has poses but the parameters have no platform')
             positions, quaternions = poses_from_message(message)
             requests.append((check_reachable(settings.platform, positions, quaternions), None,
-                             settings.instruction_cycle))
+                             settings.instruction_cycle, None))
+        elif topic == REQUEST_TOPICS[1]:
+            waypoints, duration, times = joint_waypoints_from_message(message,
+                                                                      settings.joint_names)
+            requests.append((waypoints, duration, 0.0, times))
         else:
-            waypoints, duration = joint_waypoints_from_message(message, settings.joint_names)
-            requests.append((waypoints, duration, 0.0))
+            positions, quaternions, times = path_from_message(message)
+            requests.append((check_reachable(settings.platform, positions, quaternions), None,
+                             0.0, times))
     return requests
 
 
@@ -66,9 +73,9 @@ def replan(bag, params):
     """Plan the bag's requests with the settings of ``params``; the list of plans."""
     settings = PlannerSettings.from_parameters(ros_parameters(read_yaml(params)))
     plans = []
-    for waypoints, duration, cycle in recorded_requests(bag, settings):
+    for waypoints, duration, cycle, times in recorded_requests(bag, settings):
         start = None if not plans else MotionState.of_plan(plans[-1], float('inf'))
-        result = plan_request(settings, waypoints, duration, start, cycle=cycle)
+        result = plan_request(settings, waypoints, duration, start, cycle=cycle, times=times)
         if not result.feasible:
             raise BagError(f'replay: request {len(plans)} is not feasible with {params}: '
                            f'{result.message}')

@@ -31,12 +31,37 @@ def duration_seconds(duration) -> float:
     return (int(duration.sec) * NANOSECONDS + int(duration.nanosec)) / NANOSECONDS
 
 
+def stamp_seconds(stamp) -> float:
+    return (int(stamp.sec) * NANOSECONDS + int(stamp.nanosec)) / NANOSECONDS
+
+
 def poses_from_message(message):
     """Positions (k, 3) and unit quaternions (k, 4) of a PoseArray; ProblemError if bad."""
-    count = len(message.poses)
+    return _pose_arrays(message.poses)
+
+
+def path_from_message(message):
+    """
+    Positions, unit quaternions and nominal times of a nav_msgs/Path.
+
+    Pose i is due ``poses[i].header.stamp - header.stamp`` seconds after the plan takes
+    over, the same convention as a JointTrajectory's time_from_start.
+    """
+    positions, quaternions = _pose_arrays([p.pose for p in message.poses])
+    start = stamp_seconds(message.header.stamp)
+    times = np.array([stamp_seconds(p.header.stamp) - start for p in message.poses])
+    if times.size and (np.any(times < 0) or np.any(np.diff(times) <= 0)):
+        index = int(np.flatnonzero(np.concatenate([times[:1] < 0, np.diff(times) <= 0]))[0])
+        raise ProblemError(f'poses[{index}].header.stamp: stamps must increase from '
+                           f'header.stamp, pose {index} is due at {times[index]:g} s')
+    return positions, quaternions, times
+
+
+def _pose_arrays(poses):
+    count = len(poses)
     data = np.array([[p.position.x, p.position.y, p.position.z, p.orientation.x,
                       p.orientation.y, p.orientation.z, p.orientation.w]
-                     for p in message.poses], dtype=float).reshape(count, 7)
+                     for p in poses], dtype=float).reshape(count, 7)
     bad = np.argwhere(~np.isfinite(data))
     if bad.size:
         raise ProblemError(f'poses[{bad[0][0]}]: non-finite value')
@@ -49,7 +74,11 @@ def poses_from_message(message):
 
 def joint_waypoints_from_message(message, joint_names):
     """
-    Positions (m, N) in the order of ``joint_names``, and T if the request carries one.
+    Positions (m, N) in the order of ``joint_names``, T, and the nominal times.
+
+    T is the last point's time_from_start (None when 0). When the points' times increase
+    from the first to the last, they are also the nominal times, shape (m,); otherwise the
+    nominal times are None.
 
     Raises ProblemError for unknown, missing or duplicate joint names and for points whose
     positions do not have one value per joint.
@@ -71,6 +100,8 @@ def joint_waypoints_from_message(message, joint_names):
             raise ProblemError(f'points[{index}].positions: expected {len(names)} values, '
                                f'got {len(point.positions)}')
         rows.append(np.asarray(point.positions, dtype=float)[order])
-    duration = (duration_seconds(message.points[-1].time_from_start)
-                if message.points else 0.0)
-    return np.array(rows).reshape(len(rows), len(joint_names)), (duration or None)
+    times = np.array([duration_seconds(p.time_from_start) for p in message.points])
+    duration = float(times[-1]) if times.size else 0.0
+    if times.size < 2 or not np.all(np.diff(times) > 0):
+        times = None
+    return np.array(rows).reshape(len(rows), len(joint_names)), (duration or None), times

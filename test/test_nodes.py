@@ -134,6 +134,54 @@ def test_parameters_file_override_and_rejection(nodes):
     assert values[1].string_value == 'fixed_time'
 
 
+def _set_parameters(nodes, **values):
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+    kinds = {str: ('PARAMETER_STRING', 'string_value'),
+             float: ('PARAMETER_DOUBLE', 'double_value')}
+    parameters = []
+    for name, value in values.items():
+        kind, field = kinds[type(value)]
+        parameters.append(Parameter(name=name, value=ParameterValue(
+            type=getattr(ParameterType, kind), **{field: value})))
+    setter = _parameter_client(nodes, SetParameters, 'set_parameters')
+    results = _call(nodes, setter, SetParameters.Request(parameters=parameters)).results
+    assert all(r.successful for r in results), [r.reason for r in results]
+
+
+def test_anchored_timing_keeps_via_points_on_their_nominal_times(nodes):
+    """JointTrajectory time_from_start and Path stamps, with retiming_tolerance 0."""
+    from jerk_planner.demo import path_request, timed_joint_request
+    names = [f'leg_{i}' for i in range(1, 7)]
+    _set_parameters(nodes, timing='anchored', retiming_tolerance=0.0)
+    try:
+        held = np.array(nodes.client.plans[-1].points[-1].positions)
+        targets = held + np.array([[0.004] * 6, [0.01] * 6, [0.006] * 6])
+        times = [0.3, 0.7, 1.2]
+        plan = _send(nodes, nodes.client.joints, timed_joint_request(names, targets, times),
+                     len(nodes.client.plans))
+        points, _, _, offsets = _points(plan)
+        assert offsets[-1] == 1_200_000_000
+        for target, time in zip(targets, times):
+            np.testing.assert_allclose(points[round(time * 1000)], target, atol=1e-9)
+        assert_within_limits(plan)
+        assert 'knots within' in nodes.client.planner_messages[-1]
+        data = read_yaml(config_path('example_poses.yaml'))
+        positions, quaternions = poses_from_mapping(data)
+        geometry = load_platform(PARAMS)
+        pose_times = 0.6 + 0.4 * np.arange(len(positions))
+        plan = _send(nodes, nodes.client.path, path_request(positions, quaternions, pose_times),
+                     len(nodes.client.plans))
+        points, _, _, offsets = _points(plan)
+        assert offsets[-1] == round(pose_times[-1] * 1e9)
+        for position, quaternion, time in zip(positions, quaternions, pose_times):
+            np.testing.assert_allclose(points[round(time * 1000)],
+                                       strokes(geometry, position, quaternion)[0], atol=1e-9)
+        assert_within_limits(plan)
+    finally:
+        _set_parameters(nodes, timing='free')
+
+
 def test_bad_request_is_rejected_and_the_last_plan_stays(nodes):
     plans = len(nodes.client.plans)
     last = nodes.client.plans[-1]

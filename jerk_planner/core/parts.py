@@ -89,7 +89,8 @@ def plan_in_parts(problem: Problem, part_size: int, times=None,
     part_size : int
         Gaps per part, >= 1; a path with no more gaps is planned whole.
     times : ndarray, shape (m,), optional
-        Nominal via-point times in s from 0 to T; by default T shared out as in Eq. 20.
+        Nominal via-point times in s from 0 to T; by default the problem's anchoring
+        times, else T shared out as in Eq. 20. With anchoring, each part is anchored too.
     options : SolverOptions
         Passed to each part's solve.
 
@@ -106,7 +107,12 @@ def plan_in_parts(problem: Problem, part_size: int, times=None,
         raise ProblemError(f'part_size: must be >= 1, got {part_size}')
     started = time.perf_counter()
     duration = float(problem.execution_time)
-    times = nominal_times(problem, duration) if times is None else np.asarray(times, float)
+    anchoring = problem.anchoring
+    if anchoring is not None:
+        times = anchoring.nominal_times
+    elif times is None:
+        times = nominal_times(problem, duration)
+    times = np.asarray(times, dtype=float)
     velocity, acceleration = _junction_states(problem, times)
     junctions = [first for first, _ in part_bounds(problem.waypoints.shape[0], part_size)]
     junctions.append(problem.waypoints.shape[0] - 1)
@@ -116,9 +122,12 @@ def plan_in_parts(problem: Problem, part_size: int, times=None,
         first, last = junctions[first_index], junctions[last_index]
         boundary = Boundary(velocity[first], acceleration[first], velocity[last],
                             acceleration[last])
+        part_anchoring = None if anchoring is None else replace(
+            anchoring, nominal_times=times[first:last + 1] - times[first])
         part = dataclasses.replace(problem, waypoints=problem.waypoints[first:last + 1],
                                    boundary=boundary,
-                                   execution_time=float(times[last] - times[first]))
+                                   execution_time=float(times[last] - times[first]),
+                                   anchoring=part_anchoring)
         return plan(part, options=replace(options, diagnose_infeasible=False))
 
     parts = []

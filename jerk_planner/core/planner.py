@@ -86,7 +86,9 @@ class Plan:
         Indices of the virtual knots in ``spline`` (2nd and second-last; more when the
         path was planned in parts).
     min_feasible_time : float or None
-        The smallest T (s) at which the limits hold, where it was computed.
+        The smallest T (s) at which the limits hold, where it was computed; for an
+        infeasible anchored request, the T at which its least-peak plan, scaled in time,
+        meets them.
     best_ratio : float or None
         For an infeasible fixed-time request: the smallest achievable largest ratio of a
         peak to its limit at the requested T.
@@ -123,6 +125,18 @@ class Plan:
         return self.spline.duration
 
     @property
+    def real_knot_times(self) -> np.ndarray:
+        """Time of every real via point in s, shape (m,)."""
+        return np.delete(self.spline.times, list(self.virtual_knots))
+
+    @property
+    def max_retiming(self) -> float | None:
+        """Largest |t_k - nominal_k| over the via points in s, where they have nominal times."""
+        if self.problem.anchoring is None:
+            return None
+        return float(np.max(np.abs(self.real_knot_times - self.problem.anchoring.nominal_times)))
+
+    @property
     def virtual_points(self) -> np.ndarray:
         """Positions of the virtual knots, shape (N, 2) (more columns for a plan in parts)."""
         return self.spline.positions[list(self.virtual_knots)].T
@@ -150,6 +164,9 @@ class Plan:
             'solve_time_s': self.solve_time_s,
             'message': self.message,
         }
+        if self.problem.anchoring is not None:
+            result['nominal_times'] = self.problem.anchoring.nominal_times.tolist()
+            result['max_retiming'] = self.max_retiming
         if self.min_feasible_time is not None:
             result['min_feasible_time'] = self.min_feasible_time
         if self.best_ratio is not None:
@@ -260,7 +277,25 @@ def _solve_with_active_rows(rows: _LimitRows, solve, y0, options):
 
 
 def _exactly_feasible(spline: KnotSpline, problem: Problem) -> bool:
-    return within_limits(exact_peaks(spline, problem.limits))
+    """Whether every limit holds exactly, and every anchored knot is within tolerance."""
+    return within_limits(exact_peaks(spline, problem.limits)) and (
+        retiming(problem, spline.intervals) <= _anchoring_tolerance(problem) + 1e-9)
+
+
+def _is_anchored(problem):
+    return problem.anchoring is not None and not problem.anchoring.is_free
+
+
+def _anchoring_tolerance(problem):
+    return np.inf if problem.anchoring is None else problem.anchoring.tolerance
+
+
+def retiming(problem: Problem, intervals) -> float:
+    """Largest |t_k - nominal_k| over the real knots in s; 0 without anchoring."""
+    if problem.anchoring is None or problem.waypoints.shape[0] < 3:
+        return 0.0
+    deviation = _knot_time_rows(problem) @ intervals - problem.anchoring.nominal_times[1:-1]
+    return float(np.max(np.abs(deviation)))
 
 
 def _total_time_constraint(intervals, extra=0):
@@ -269,22 +304,92 @@ def _total_time_constraint(intervals, extra=0):
     return (lambda y: np.array([y[:intervals].sum() - 1.0]), lambda y: row)
 
 
+def _stacked(*pairs):
+    """One (values, jacobian) pair from several, skipping None; None if all are."""
+    pairs = [pair for pair in pairs if pair is not None]
+    if len(pairs) <= 1:
+        return pairs[0] if pairs else None
+    return (lambda y: np.concatenate([pair[0](y) for pair in pairs]),
+            lambda y: np.vstack([pair[1](y) for pair in pairs]))
+
+
+def anchored_intervals(problem: Problem) -> np.ndarray:
+    """
+    Intervals that put every real knot at its nominal time (issue #8).
+
+    The virtual knots split the first and last gaps in halves (thirds for a single gap).
+    """
+    gaps = np.diff(problem.anchoring.nominal_times)
+    if gaps.size == 1:
+        return np.full(3, gaps[0] / 3)
+    return np.concatenate([[gaps[0] / 2] * 2, gaps[1:-1], [gaps[-1] / 2] * 2])
+
+
+def _knot_time_rows(problem: Problem) -> np.ndarray:
+    """Matrix C with (C h)_r the time of interior real via point r + 1 (knot r + 2)."""
+    knots = np.arange(2, problem.waypoints.shape[0])
+    return (np.arange(problem.interval_count)[None, :] < knots[:, None]).astype(float)
+
+
+def _anchor_rows(problem: Problem, scale, extra=0):
+    """
+    Linear rows that keep the interior real knots near their nominal times (issue #8).
+
+    For variables y = (h / scale, extra...): equality rows C y = nominal / scale when the
+    tolerance is 0, otherwise two inequality rows tol / scale -+ (C y - nominal / scale)
+    >= 0 per knot. Returns (inequality, equality), either None.
+    """
+    anchoring = problem.anchoring
+    if anchoring is None or anchoring.tolerance == np.inf or problem.waypoints.shape[0] < 3:
+        return None, None
+    matrix = np.hstack([_knot_time_rows(problem), np.zeros((problem.waypoints.shape[0] - 2,
+                                                            extra))])
+    nominal = anchoring.nominal_times[1:-1] / scale
+    if anchoring.tolerance == 0:
+        return None, (lambda y: matrix @ y - nominal, lambda y: matrix)
+    tolerance = anchoring.tolerance / scale
+    both = np.vstack([-matrix, matrix])
+    return (lambda y: tolerance + both @ y - np.concatenate([-nominal, nominal]),
+            lambda y: both), None
+
+
+def _retiming_penalty(problem: Problem, h):
+    """Weight * sum of squared knot-time deviations and its gradient in h (issue #8)."""
+    anchoring = problem.anchoring
+    if anchoring is None or anchoring.weight == 0 or problem.waypoints.shape[0] < 3:
+        return 0.0, np.zeros(h.size)
+    matrix = _knot_time_rows(problem)
+    deviation = matrix @ h - anchoring.nominal_times[1:-1]
+    return (anchoring.weight * float(deviation @ deviation),
+            2 * anchoring.weight * (matrix.T @ deviation))
+
+
 def _solve_jerk_at_time(model, duration, h0, options):
-    """Phase: minimise the jerk integral at fixed total time (paper Eq. 13-14)."""
+    """
+    Phase: minimise the jerk integral at fixed total time (paper Eq. 13-14).
+
+    With anchoring, the knot-time rows join the total-time row, and the weighted retiming
+    penalty joins the objective.
+    """
     problem = model.problem
     scale = duration
-    reference = max(jerk_integral(model.spline(h0)), 1e-300)
+    reference = max(jerk_integral(model.spline(h0)) + _retiming_penalty(problem, h0)[0],
+                    1e-300)
 
     def objective(x):
         spline, sensitivity = model.sensitivity(x * scale)
-        return (jerk_integral(spline) / reference,
-                jerk_integral_gradient(spline, sensitivity) * scale / reference)
+        penalty, penalty_gradient = _retiming_penalty(problem, x * scale)
+        return ((jerk_integral(spline) + penalty) / reference,
+                (jerk_integral_gradient(spline, sensitivity) + penalty_gradient)
+                * scale / reference)
 
     lower = np.full(h0.size, problem.min_interval / scale)
-    total = _total_time_constraint(h0.size)
+    anchor_inequality, anchor_equality = _anchor_rows(problem, scale)
+    equality = _stacked(_total_time_constraint(h0.size), anchor_equality)
     return _solve_with_active_rows(
         _LimitRows(model, scale),
-        lambda y0, rows: minimize_sqp(objective, y0, lower, rows, total, options),
+        lambda y0, rows: minimize_sqp(objective, y0, lower, _stacked(rows, anchor_inequality),
+                                      equality, options),
         h0 / scale, options)
 
 
@@ -306,10 +411,12 @@ def _solve_minimax_ratio(model, duration, h0, options):
 
     start_ratio = np.max(np.abs(limit_ratios(model.spline(h0), problem.limits)))
     lower = np.concatenate([np.full(k, problem.min_interval / scale), [0.0]])
-    total = _total_time_constraint(k, extra=1)
+    anchor_inequality, anchor_equality = _anchor_rows(problem, scale, extra=1)
+    equality = _stacked(_total_time_constraint(k, extra=1), anchor_equality)
     return _solve_with_active_rows(
         _LimitRows(model, scale, bound),
-        lambda y0, rows: minimize_sqp(objective, y0, lower, rows, total, options),
+        lambda y0, rows: minimize_sqp(objective, y0, lower, _stacked(rows, anchor_inequality),
+                                      equality, options),
         np.concatenate([h0 / scale, [start_ratio]]), options)
 
 
@@ -508,6 +615,8 @@ def _finish(problem, spline, status, iterations, started, message, **extra) -> P
         status = PlanStatus.NOT_CONVERGED
         message = (f'verification failed: {limit} of {problem.joint_names[joint]} reaches '
                    f'{ratio:.6f} of its limit on the {problem.servo_period:g} s samples')
+    if problem.anchoring is not None:
+        message += f', knots within {retiming(problem, spline.intervals) * 1e3:.3g} ms of nominal'
     plan = Plan(problem, status, spline, jerk_integral(spline), peaks, samples, iterations,
                 time.perf_counter() - started, message, **extra)
     logger.debug('plan: %s', plan.message)
@@ -523,7 +632,7 @@ def _infeasible_fixed_time(model, duration, h0, iterations, started, options):
     spline = model.spline(h)
     ratios = exact_peaks(spline, problem.limits)
     limit, joint, ratio = ratios.worst()
-    if ratio <= 1 - 1e-9:
+    if ratio <= 1 - 1e-9 and retiming(problem, h) <= _anchoring_tolerance(problem) + 1e-9:
         retry = _solve_jerk_at_time(model, duration, h, options)
         iterations += retry.iterations
         candidate = model.spline(retry.x * duration)
@@ -534,17 +643,36 @@ def _infeasible_fixed_time(model, duration, h0, iterations, started, options):
         return _finish(problem, spline, PlanStatus.OK, iterations, started,
                        f'fixed_time T={duration:g} s (least-peak intervals), '
                        f'{_describe_peaks(ratios)}')
-    t_min = minimum_feasible_time(problem, options)
-    minimum = 'unknown' if t_min is None else f'{t_min:.6g} s'
+    if not _is_anchored(problem):
+        t_min = minimum_feasible_time(problem, options)
+        minimum = 'minimum feasible T = ' + ('unknown' if t_min is None else f'{t_min:.6g} s')
+    else:
+        t_min = _anchored_stretch(problem, ratios) * duration if (
+            problem.boundary.is_at_rest) else None
+        minimum = (f'with every via point within retiming_tolerance '
+                   f'{problem.anchoring.tolerance:g} s of its nominal time' + (
+                       '' if t_min is None else
+                       f'; the least-peak plan scaled in time meets the limits at T = '
+                       f'{t_min:.6g} s'))
     kind = LIMIT_NAMES.index(limit)
     peak = ratios.values[kind, joint]
     limit_value = problem.limits.as_rows()[kind, joint]
     message = (f'infeasible at T={duration:g} s: the {limit} limit of '
                f'{problem.joint_names[joint]} cannot be met, the smallest achievable peak is '
-               f'{ratio:.3f} x the limit ({peak:.6g} > {limit_value:.6g}); '
-               f'minimum feasible T = {minimum}')
+               f'{ratio:.3f} x the limit ({peak:.6g} > {limit_value:.6g}); {minimum}')
     return _finish(problem, spline, PlanStatus.INFEASIBLE, iterations, started, message,
                    min_feasible_time=t_min, best_ratio=ratio)
+
+
+def _anchored_stretch(problem, peaks: Peaks) -> float:
+    """
+    Factor c by which stretching every time makes an anchored rest-to-rest plan feasible.
+
+    Scaling time by c divides velocity by c, acceleration by c^2 and jerk by c^3, and keeps
+    every knot at its (stretched) nominal time.
+    """
+    ratios = peaks.ratios.max(axis=1)
+    return float(max(ratios[0], np.sqrt(ratios[1]), np.cbrt(ratios[2]), 1.0) * (1 + 1e-9))
 
 
 def plan(problem: Problem, initial_intervals=None,
@@ -573,7 +701,9 @@ def plan(problem: Problem, initial_intervals=None,
     model = IntervalModel(problem)
     if problem.mode is Mode.FIXED_TIME:
         duration = float(problem.execution_time)
-        if initial_intervals is None:
+        if initial_intervals is None and _is_anchored(problem):
+            h0 = anchored_intervals(problem)
+        elif initial_intervals is None:
             h0 = proportional_intervals(problem, duration)
         else:
             h0 = np.asarray(initial_intervals, dtype=float)

@@ -27,6 +27,7 @@ from .problem import Limits, Mode, ProblemError, Weights
 from .stewart import LEG_COUNT, StewartGeometry
 
 ON_INFEASIBLE = ('reject', 'extend_time')
+TIMINGS = ('free', 'anchored')
 
 #: Every planner parameter with its default; ``platform.*`` come from the parameter file.
 DEFAULTS = {
@@ -46,6 +47,9 @@ DEFAULTS = {
     'max_waypoints': 2000,
     'replan_lead_time': 0.1,
     'instruction_cycle': 0.0,
+    'timing': 'free',
+    'retiming_tolerance': 0.0,
+    'retiming_weight': 0.0,
 }
 
 DESCRIPTIONS = {
@@ -67,6 +71,11 @@ DESCRIPTIONS = {
     'replan_lead_time': 'how far ahead of now a new plan takes over, s',
     'instruction_cycle': 'nominal time between poses of a PoseArray, s (0: share '
                          'execution_time out by travel, paper Eq. 20)',
+    'timing': 'free: optimise the knot times under T; anchored: keep every via point within '
+              'retiming_tolerance of its nominal time',
+    'retiming_tolerance': 'anchored: largest shift of a via point from its nominal time, s '
+                          '(0: exactly on time)',
+    'retiming_weight': 'anchored: penalty on the squared shifts, added to the jerk integral',
 }
 
 READ_ONLY = ('joint_names', 'servo_period')
@@ -104,6 +113,9 @@ class PlannerSettings:
     replan_lead_time: float
     instruction_cycle: float
     platform: StewartGeometry | None
+    timing: str = 'free'
+    retiming_tolerance: float = 0.0
+    retiming_weight: float = 0.0
 
     @classmethod
     def from_parameters(cls, parameters: dict) -> 'PlannerSettings':
@@ -123,6 +135,9 @@ class PlannerSettings:
                 raise ProblemError(f'limits.{kind}: expected {count} values (one per joint), '
                                    f'got {len(array)}')
             limits[kind] = [_positive(f'limits.{kind}[{i}]', v) for i, v in enumerate(array)]
+        if values['timing'] not in TIMINGS:
+            raise ProblemError(f'timing: expected one of {", ".join(TIMINGS)}, '
+                               f'got {values["timing"]!r}')
         if values['on_infeasible'] not in ON_INFEASIBLE:
             raise ProblemError(f'on_infeasible: expected one of {", ".join(ON_INFEASIBLE)}, '
                                f'got {values["on_infeasible"]!r}')
@@ -151,4 +166,7 @@ class PlannerSettings:
                    execution_time, weights, Limits(**limits), min_interval,
                    values['on_infeasible'], values['part_size'], values['max_waypoints'],
                    _positive('replan_lead_time', values['replan_lead_time']),
-                   _non_negative('instruction_cycle', values['instruction_cycle']), platform)
+                   _non_negative('instruction_cycle', values['instruction_cycle']), platform,
+                   values['timing'],
+                   _non_negative('retiming_tolerance', values['retiming_tolerance']),
+                   _non_negative('retiming_weight', values['retiming_weight']))

@@ -157,6 +157,59 @@ class Weights:
 
 
 @dataclass(frozen=True, repr=False)
+class Anchoring:
+    """
+    Nominal times of the real via points and how far a plan may move them (issue #8).
+
+    Attributes
+    ----------
+    nominal_times : ndarray, shape (m,)
+        Time of every real via point in s, from 0, strictly increasing; the last one is T.
+    tolerance : float
+        Largest allowed |t_k - nominal_k| of every real knot, s; 0 keeps the nominal times
+        exactly (only the virtual knots move), ``inf`` leaves the times free.
+    weight : float
+        Penalty on the sum of squared deviations, added to the jerk integral (objective
+        units per s^2); 0 for none.
+
+    """
+
+    nominal_times: np.ndarray
+    tolerance: float = 0.0
+    weight: float = 0.0
+
+    def __post_init__(self):
+        times = _float_array('nominal_times', self.nominal_times)
+        if times.ndim != 1 or times.size < 2:
+            raise ProblemError('nominal_times: expected one time per via point, at least 2')
+        if times[0] != 0:
+            raise ProblemError(f'nominal_times: must start at 0 s, got {times[0]:g}')
+        gaps = np.diff(times)
+        if np.any(gaps <= 0):
+            index = int(np.flatnonzero(gaps <= 0)[0])
+            raise ProblemError(f'nominal_times: must increase, point {index + 1} is at '
+                               f'{times[index + 1]:g} s after {times[index]:g} s')
+        object.__setattr__(self, 'nominal_times', times)
+        for name in ('tolerance', 'weight'):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
+                    value >= 0) or (name == 'weight' and not np.isfinite(value)):
+                raise ProblemError(f'retiming_{name}: must be a number >= 0, got {value!r}')
+
+    @property
+    def duration(self) -> float:
+        return float(self.nominal_times[-1])
+
+    def __repr__(self):
+        return (f'Anchoring(nominal_times={_array_repr(self.nominal_times)}, '
+                f'tolerance={self.tolerance!r}, weight={self.weight!r})')
+
+    @property
+    def is_free(self) -> bool:
+        return self.tolerance == np.inf and self.weight == 0
+
+
+@dataclass(frozen=True, repr=False)
 class Problem:
     """
     A joint-space planning problem (paper Sec. II).
@@ -182,6 +235,9 @@ class Problem:
         Period of the dense samples on which limits are verified, in s.
     joint_names : tuple of str
         One name per joint.
+    anchoring : Anchoring or None
+        Nominal via-point times and the retiming tolerance (``fixed_time`` only; T is then
+        the last nominal time).
 
     """
 
@@ -194,6 +250,7 @@ class Problem:
     min_interval: float = 0.001
     servo_period: float = 0.001
     joint_names: tuple = ()
+    anchoring: Anchoring | None = None
 
     def __post_init__(self):
         waypoints = _float_array('waypoints', self.waypoints)
@@ -229,7 +286,33 @@ class Problem:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0):
                 raise ProblemError(f'{name}: must be a positive number of seconds, got {value!r}')
+        self._check_anchoring()
         self._check_execution_time()
+
+    def _check_anchoring(self):
+        anchoring = self.anchoring
+        if anchoring is None:
+            return
+        if self.mode is not Mode.FIXED_TIME:
+            raise ProblemError(f'anchoring: nominal times need mode fixed_time, got '
+                               f'{self.mode.value}')
+        if anchoring.nominal_times.size != self.waypoints.shape[0]:
+            raise ProblemError(f'nominal_times: expected {self.waypoints.shape[0]} times (one '
+                               f'per via point), got {anchoring.nominal_times.size}')
+        if self.execution_time is None:
+            object.__setattr__(self, 'execution_time', anchoring.duration)
+        elif abs(self.execution_time - anchoring.duration) > 1e-9:
+            raise ProblemError(f'execution_time: {self.execution_time:g} s differs from the '
+                               f'last nominal time {anchoring.duration:g} s')
+        gaps = np.diff(anchoring.nominal_times)
+        shortest = np.full(gaps.size, self.min_interval)
+        shortest[[0, -1]] += self.min_interval
+        if gaps.size == 1:
+            shortest[0] = 3 * self.min_interval
+        if np.any(gaps < shortest):
+            index = int(np.flatnonzero(gaps < shortest)[0])
+            raise ProblemError(f'nominal_times: gap {index} of {gaps[index]:g} s is shorter '
+                               f'than its {shortest[index]:g} s of min_interval')
 
     def _check_boundary_within_limits(self):
         checks = (('start_velocity', self.limits.velocity),
@@ -277,4 +360,4 @@ class Problem:
                 f'mode={self.mode.value!r}, execution_time={self.execution_time!r}, '
                 f'boundary={self.boundary!r}, weights={self.weights!r}, '
                 f'min_interval={self.min_interval!r}, servo_period={self.servo_period!r}, '
-                f'joint_names={self.joint_names!r})')
+                f'joint_names={self.joint_names!r}, anchoring={self.anchoring!r})')

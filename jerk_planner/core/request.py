@@ -30,7 +30,7 @@ import numpy as np
 
 from .parts import plan_in_parts
 from .planner import Plan, plan, PlanStatus
-from .problem import Boundary, Mode, Problem, ProblemError
+from .problem import Anchoring, Boundary, Mode, Problem, ProblemError
 from .sqp import SolverOptions
 
 
@@ -76,8 +76,34 @@ def _round_up(duration, period):
     return math.ceil(duration / period - 1e-9) * period
 
 
+def _nominal_times(waypoint_count, times, cycle, prepended, period):
+    """Nominal via-point times from 0, rounded to the servo period; None if none given."""
+    if times is not None:
+        times = np.asarray(times, dtype=float)
+        if times.shape != (waypoint_count,) or not np.all(np.isfinite(times)):
+            raise ProblemError(f'time_from_start: expected {waypoint_count} finite times, got '
+                               f'{times.tolist()}')
+        if prepended:
+            if times[0] <= 0:
+                raise ProblemError('time_from_start: the first point is not the current '
+                                   f'position, so its time must be > 0, got {times[0]:g} s')
+            times = np.concatenate([[0.0], times])
+        times = times - times[0]
+    elif cycle:
+        times = np.arange(waypoint_count + prepended) * cycle
+    else:
+        return None
+    times = np.round(times / period) * period
+    gaps = np.diff(times)
+    if np.any(gaps <= 0):
+        index = int(np.flatnonzero(gaps <= 0)[0])
+        raise ProblemError(f'time_from_start: times must increase by at least the servo '
+                           f'period, point {index + 1} is at {times[index + 1]:g} s')
+    return times
+
+
 def plan_request(settings, waypoints, requested_time=None, start: MotionState = None,
-                 options: SolverOptions = SolverOptions(), cycle=None) -> Plan:
+                 options: SolverOptions = SolverOptions(), cycle=None, times=None) -> Plan:
     """
     Plan joint-space waypoints with the node's settings.
 
@@ -98,6 +124,13 @@ def plan_request(settings, waypoints, requested_time=None, start: MotionState = 
     cycle : float, optional
         Nominal time between consecutive waypoints, s; then T is (m - 1) cycles and a
         plan in parts keeps every junction at its nominal time.
+    times : ndarray, shape (m,), optional
+        Nominal time of every waypoint in s (a JointTrajectory's time_from_start, a Path's
+        stamps), relative to the takeover; overrides ``cycle``. With ``settings.timing``
+        ``anchored``, the plan keeps every via point within ``retiming_tolerance`` of it.
+        When the first waypoint is not the current position, it must be due after 0 s;
+        with free timing, times starting at 0 then only give T (the last time). A first
+        waypoint due after 0 s that already is the current position is held until then.
 
     Returns
     -------
@@ -110,27 +143,51 @@ def plan_request(settings, waypoints, requested_time=None, start: MotionState = 
     waypoints = check_waypoints(waypoints, settings.max_waypoints)
     zeros = np.zeros(waypoints.shape[1])
     boundary = Boundary(zeros, zeros, zeros, zeros)
+    prepended = False
     if start is not None:
         boundary = replace(boundary, start_velocity=start.velocities,
                            start_acceleration=start.accelerations)
         if not np.allclose(waypoints[0], start.positions, rtol=0, atol=1e-12):
             waypoints = np.vstack([start.positions, waypoints])
+            prepended = True
     if waypoints.shape[0] < 2:
         raise ProblemError('waypoints: need at least 2 via points (or 1 after the current '
                            'position)')
-    times = None
-    if cycle:
-        times = np.arange(waypoints.shape[0]) * cycle
+    if prepended and times is not None and times[0] <= 0 and settings.timing != 'anchored':
+        times = None
+    if not prepended and times is not None and times[0] > 0:
+        waypoints = np.vstack([waypoints[:1], waypoints])
+        prepended = True
+    times = _nominal_times(waypoints.shape[0] - prepended, times, cycle, prepended,
+                           settings.servo_period)
+    anchoring = None
+    if settings.timing == 'anchored':
+        if times is None:
+            raise ProblemError('timing: anchored needs nominal times: give every point a '
+                               'time_from_start, send a Path, or set instruction_cycle')
+        if settings.mode is not Mode.FIXED_TIME:
+            raise ProblemError(f'timing: anchored needs mode fixed_time, got '
+                               f'{settings.mode.value}')
+        anchoring = Anchoring(times, settings.retiming_tolerance, settings.retiming_weight)
+    elif times is not None and settings.mode is Mode.FIXED_TIME:
+        anchoring = Anchoring(times, tolerance=math.inf)
+    if times is not None:
         requested_time = float(times[-1])
     duration = _round_up(requested_time or settings.execution_time, settings.servo_period)
+    if anchoring is not None:
+        duration = anchoring.duration
     problem = Problem(waypoints, settings.limits, mode=settings.mode,
                       execution_time=duration if settings.mode is Mode.FIXED_TIME else None,
                       boundary=boundary, weights=settings.weights,
                       min_interval=settings.min_interval, servo_period=settings.servo_period,
-                      joint_names=settings.joint_names)
+                      joint_names=settings.joint_names, anchoring=anchoring)
     result = _solve(problem, settings, options, times)
     if (result.status is PlanStatus.INFEASIBLE and settings.on_infeasible == 'extend_time'
+            and settings.timing == 'anchored'):
+        result = _stretched(problem, settings, options, result)
+    elif (result.status is PlanStatus.INFEASIBLE and settings.on_infeasible == 'extend_time'
             and problem.mode is Mode.FIXED_TIME):
+        problem = replace(problem, anchoring=None)
         minimum = result.min_feasible_time or _minimum_time(problem, options)
         extended = _round_up(minimum, settings.servo_period)
         while True:
@@ -142,6 +199,25 @@ def plan_request(settings, waypoints, requested_time=None, start: MotionState = 
                                         f'(minimum feasible): {retry.message}',
                          min_feasible_time=minimum)
     return _check_strokes(result, settings)
+
+
+def _stretched(problem, settings, options, result):
+    """Stretch an infeasible anchored request's nominal times until its limits hold."""
+    duration = problem.execution_time
+    extended = _round_up(result.min_feasible_time or duration * 1.05, settings.servo_period)
+    while True:
+        scale = extended / duration
+        period = settings.servo_period
+        anchoring = replace(problem.anchoring, nominal_times=np.round(
+            problem.anchoring.nominal_times * scale / period) * period)
+        retry = _solve(replace(problem, execution_time=anchoring.duration, anchoring=anchoring),
+                       settings, options, anchoring.nominal_times)
+        if retry.feasible or scale > 4:
+            break
+        extended = _round_up(extended * 1.05, settings.servo_period)
+    return replace(retry, message=f'stretched the nominal times from T = {duration:g} s to '
+                                  f'{anchoring.duration:g} s: {retry.message}',
+                   min_feasible_time=anchoring.duration)
 
 
 def _solve(problem, settings, options, times):
