@@ -95,7 +95,7 @@ def joint_request(names, waypoints, duration):
 
 
 def timed_joint_request(names, waypoints, times):
-    """A JointTrajectory whose every point has its nominal time_from_start (s)."""
+    """Build a JointTrajectory whose every point has its nominal time_from_start (s)."""
     from .messages import duration_message
     message = joint_request(names, waypoints, times[-1])
     for point, time in zip(message.points, times):
@@ -104,7 +104,7 @@ def timed_joint_request(names, waypoints, times):
 
 
 def path_request(positions, quaternions, times, frame_id='base_link'):
-    """A nav_msgs/Path whose pose stamps are ``times`` (s) after its header stamp of 0."""
+    """Build a nav_msgs/Path whose pose stamps are ``times`` (s) after its header stamp 0."""
     from geometry_msgs.msg import PoseStamped
     from nav_msgs.msg import Path
     message = Path()

@@ -16,15 +16,25 @@
 ``jerk-planner experiment``: the paper's tracking experiment (Sec. III, Eq. 21), in process.
 
 The 10 deg sin(pi t) roll about the home pose, two periods, 20 ms instruction cycle, 1 ms
-servo cycle, from rest to rest. Two planners get the same 201 poses: the jerk-optimal
-planner with the platform's parameters (``config/stewart_platform.yaml``: in parts of 4
-instruction cycles, each pose at its nominal time), and the paper's baseline, a plain cubic
-spline through the instruction points at uniform 20 ms knots with clamped (rest) ends.
-Both go through the same actuator model with its committed default parameters
+servo cycle, from rest to rest. Every planner gets the same 201 poses with the platform's
+parameters (``config/stewart_platform.yaml``):
+
+- ``cubic_spline``: the paper's baseline, a clamped cubic spline through the instruction
+  points at uniform 20 ms knots;
+- ``free_optimum``: the jerk optimum over the whole path with free knot times (Eq. 13-14);
+- ``m_part``: the paper's M-part scheme (Eq. 11-12), parts of 4 cycles, junctions on time;
+- ``anchored_0ms``, ``anchored_2ms``, ``anchored_5ms``: every via point within 0, 2 or 5 ms
+  of its nominal time, except within ``FREE_ENDS`` of the start and end, where the
+  reference's own velocity steps cannot be followed under the jerk limit;
+- ``streaming``: the receding-horizon planner of :mod:`~jerk_planner.core.streaming`, the
+  poses arriving one per cycle, the command lagging by ``STREAM`` ``horizon`` cycles.
+
+All go through the same actuator model with its committed default parameters
 (:class:`~jerk_planner.core.servo_model.ActuatorParameters`, chosen before any comparison),
 each into a bag in the mock servo's format, which ``jerk-planner analyze`` reads.
 """
 
+from dataclasses import replace
 import json
 from pathlib import Path
 
@@ -39,13 +49,13 @@ from .core.problem_file import read_yaml
 from .core.request import plan_request
 from .core.sampling import sample_times, Samples
 from .core.servo_model import ActuatorParameters, ServoModel
+from .core.sqp import SolverOptions
 from .core.stewart import check_reachable, forward_kinematics
+from .core.streaming import run_stream, StreamSettings
 from .report import table
 from .resources import config_path
 from .servo_log import open_servo_bag, write_limits, write_step, write_trajectory
 
-#: The paper's figures: max and mean roll error, deg.
-PAPER = {'jerk_optimal': (0.47, 0.11), 'cubic_spline': (0.64, 0.18)}
 START_NS = 1_700_000_000 * 1_000_000_000
 
 
@@ -72,17 +82,52 @@ def run_in_process(directory, names, samples, limits, actuator, period, message)
     return Path(directory)
 
 
-def reference_roll_error(geometry, analysis, amplitude_deg=10.0, frequency=0.5):
-    """Actual roll minus the reference 10 deg sin(pi t) at the same instant, deg."""
+def reference_roll_error(geometry, analysis, amplitude_deg=10.0, frequency=0.5, delay=0.0,
+                         duration=4.0):
+    """Actual roll minus the reference 10 deg sin(pi t) at ``delay`` s earlier, deg."""
     run = analysis.run
     _, quaternions = forward_kinematics(geometry,
                                         run.actual_positions + geometry.home_leg_lengths)
     roll = Rotation.from_quat(quaternions).as_euler('xyz', degrees=True)[:, 0]
-    return roll - amplitude_deg * np.sin(2 * np.pi * frequency * run.times)
+    reference_time = np.clip(run.times - delay, 0.0, duration)
+    return roll - amplitude_deg * np.sin(2 * np.pi * frequency * reference_time)
+
+
+#: Seconds at each end of the reference where anchored plans keep free knot times.
+FREE_ENDS = 0.3
+#: The streaming planner's settings in the experiment.
+STREAM = StreamSettings(cycle=0.02, horizon=5, lead=0.01)
+#: Planners in the order of the table.
+PLANNERS = ('cubic_spline', 'free_optimum', 'm_part', 'anchored_0ms', 'anchored_2ms',
+            'anchored_5ms', 'streaming')
+#: The paper's figures for its two planners: max and mean roll error, deg.
+PAPER = {'m_part': (0.47, 0.11), 'cubic_spline': (0.64, 0.18)}
+
+
+def _plans(settings, times, strokes):
+    """Plan with every planner: samples, lag behind the reference, largest knot shift (s)."""
+    period = settings.servo_period
+    candidates = {'cubic_spline': (cubic_spline_samples(times, strokes, period), 0.0, 0.0)}
+    variants = {'free_optimum': replace(settings, part_size=0),
+                'm_part': settings}
+    for tolerance in (0, 2, 5):
+        variants[f'anchored_{tolerance}ms'] = replace(
+            settings, timing='anchored', retiming_tolerance=tolerance * 1e-3,
+            retiming_free_ends=FREE_ENDS)
+    for name, variant in variants.items():
+        result = plan_request(variant, strokes, cycle=float(times[1] - times[0]))
+        if not result.feasible:
+            raise RuntimeError(f'{name}: {result.message}')
+        candidates[name] = (result.samples, 0.0, result.max_retiming)
+    stream = run_stream(strokes, STREAM, settings.limits, period, settings.min_interval,
+                        SolverOptions(diagnose_infeasible=False, max_iterations=60,
+                                      activation_rounds=3))
+    candidates['streaming'] = (stream.samples, stream.delay, None)
+    return candidates, stream
 
 
 def run(out_dir, params=None) -> dict:
-    """Run both planners; write bags, a plot and ``summary.json`` into ``out_dir``."""
+    """Run every planner; write bags, a plot and ``summary.json`` into ``out_dir``."""
     out_dir = Path(out_dir)
     params = params or config_path('stewart_platform.yaml')
     settings = PlannerSettings.from_parameters(ros_parameters(read_yaml(params)))
@@ -90,76 +135,104 @@ def run(out_dir, params=None) -> dict:
     times, positions, quaternions = roll_trajectory(geometry)
     strokes = check_reachable(geometry, positions, quaternions)
     period = settings.servo_period
-    plan = plan_request(settings, strokes, cycle=0.02)
-    if not plan.feasible:
-        raise RuntimeError(f'the jerk-optimal plan failed: {plan.message}')
-    candidates = {'jerk_optimal': plan.samples,
-                  'cubic_spline': cubic_spline_samples(times, strokes, period)}
+    candidates, stream = _plans(settings, times, strokes)
     actuator = ActuatorParameters()
     results = {}
-    for name, samples in candidates.items():
+    for name, (samples, delay, retiming) in candidates.items():
         bag = run_in_process(out_dir / name, settings.joint_names, samples, settings.limits,
                              actuator, period, name)
         analysis = analyze_bag(bag, geometry)
-        reference = np.abs(reference_roll_error(geometry, analysis))
+        error = reference_roll_error(geometry, analysis)
+        middle = (analysis.run.times > FREE_ENDS + 0.2) & (
+            analysis.run.times < times[-1] - FREE_ENDS - 0.2)
         report = analysis.report
         results[name] = {
             'bag': str(bag), 'analysis': analysis,
             'roll_error_max_deg': float(report.pose.rotation_max_deg[0]),
             'roll_error_mean_deg': float(report.pose.rotation_mean_deg[0]),
-            'reference_roll_error_max_deg': float(reference.max()),
-            'reference_roll_error_mean_deg': float(reference.mean()),
+            'reference_roll_error_max_deg': float(np.abs(error).max()),
+            'reference_roll_error_mean_deg': float(np.abs(error).mean()),
+            'reference_roll_error_middle_max_deg': float(np.abs(error[middle]).max()),
             'tracking_error_max_mm': float(report.error_max.max() * 1e3),
             'tracking_error_mean_mm': float(report.error_mean.mean() * 1e3),
             'peak_jerk': float(report.peaks[2].max()),
             'peak_jerk_ratio': float(report.ratios[2].max()),
             'jerk_integral': float(report.jerk_integral.sum()),
-            'paper_roll_error_max_deg': PAPER[name][0],
-            'paper_roll_error_mean_deg': PAPER[name][1]}
+            'duration_s': float(samples.times[-1])}
+        if retiming is not None:
+            results[name]['max_knot_shift_ms'] = retiming * 1e3
+        if delay:
+            delayed = reference_roll_error(geometry, analysis, delay=delay)
+            results[name]['delay_s'] = delay
+            results[name]['delayed_reference_roll_error_max_deg'] = float(
+                np.abs(delayed).max())
+            results[name]['delayed_reference_roll_error_mean_deg'] = float(
+                np.abs(delayed).mean())
+        if name in PAPER:
+            results[name]['paper_roll_error_max_deg'] = PAPER[name][0]
+            results[name]['paper_roll_error_mean_deg'] = PAPER[name][1]
     from .plotting import plot_analysis
-    plot_analysis([results[n]['analysis'] for n in candidates], out_dir / 'experiment.png')
+    plot_analysis([results[n]['analysis'] for n in ('m_part', 'cubic_spline')],
+                  out_dir / 'experiment.png')
     summary = {name: {k: v for k, v in values.items() if k != 'analysis'}
                for name, values in results.items()}
+    summary['streaming'].update(
+        solve_time_p50_ms=float(np.median(stream.solve_times) * 1e3),
+        solve_time_p99_ms=float(np.percentile(stream.solve_times, 99) * 1e3),
+        solve_time_max_ms=float(stream.solve_times.max() * 1e3),
+        lead_ms=STREAM.lead * 1e3, plans=len(stream.plans), dropped=stream.dropped,
+        stalls=stream.stalls)
     summary['actuator'] = {k: getattr(actuator, k) for k in actuator.__dataclass_fields__}
     summary['actuator']['resonance_hz'] = actuator.resonance_hz
     (out_dir / 'summary.json').write_text(json.dumps(summary, indent=2))
-    summary['comparison'] = comparison_text(results['jerk_optimal']['analysis'],
+    summary['comparison'] = comparison_text(results['m_part']['analysis'],
                                             results['cubic_spline']['analysis'])
     return summary
 
 
-ROWS = (('roll error vs own command, max [deg]', 'roll_error_max_deg',
-         'paper_roll_error_max_deg'),
-        ('roll error vs own command, mean [deg]', 'roll_error_mean_deg',
-         'paper_roll_error_mean_deg'),
-        ('roll error vs reference, max [deg]', 'reference_roll_error_max_deg', None),
-        ('roll error vs reference, mean [deg]', 'reference_roll_error_mean_deg', None),
-        ('actuator tracking error, max [mm]', 'tracking_error_max_mm', None),
-        ('actuator tracking error, mean [mm]', 'tracking_error_mean_mm', None),
-        ('peak |jerk| [m/s³] (ratio to 40)', 'peak_jerk', None),
-        ('∫ jerk² summed over legs [m²/s⁵]', 'jerk_integral', None))
+ROWS = (('roll error vs own command, max [deg]', 'roll_error_max_deg'),
+        ('roll error vs own command, mean [deg]', 'roll_error_mean_deg'),
+        ('roll error vs reference, max [deg]', 'reference_roll_error_max_deg'),
+        ('roll error vs reference, mean [deg]', 'reference_roll_error_mean_deg'),
+        (f'vs reference, max over {FREE_ENDS + 0.2:g}-{4 - FREE_ENDS - 0.2:g} s [deg]',
+         'reference_roll_error_middle_max_deg'),
+        ('vs reference delayed by its lag, max [deg]', 'delayed_reference_roll_error_max_deg'),
+        ('vs reference delayed by its lag, mean [deg]',
+         'delayed_reference_roll_error_mean_deg'),
+        ('largest via-point shift from its nominal time [ms]', 'max_knot_shift_ms'),
+        ('actuator tracking error, max [mm]', 'tracking_error_max_mm'),
+        ('peak |jerk| [m/s³] (ratio to limit)', 'peak_jerk'),
+        ('∫ jerk² summed over legs [m²/s⁵]', 'jerk_integral'))
 
 
 def summary_table(summary) -> str:
+    """Return the table: one row per quantity, one column per planner."""
     rows = []
-    for label, key, paper in ROWS:
+    for label, key in ROWS:
         row = [label]
-        for name in ('jerk_optimal', 'cubic_spline'):
-            value = summary[name][key]
-            cell = f'{value:.4g}'
+        for name in PLANNERS:
+            values = summary[name]
+            if key not in values:
+                row.append('-')
+                continue
+            cell = f'{values[key]:.3g}'
             if key == 'peak_jerk':
-                cell += f' ({summary[name]["peak_jerk_ratio"]:.2f})'
-            if paper:
-                cell += f' (paper {summary[name][paper]:g})'
+                cell += f' ({values["peak_jerk_ratio"]:.2f})'
+            if f'paper_{key}' in values:
+                cell += f' (paper {values[f"paper_{key}"]:g})'
             row.append(cell)
         rows.append(row)
-    return table(['quantity', 'jerk-optimal', 'cubic spline'], rows)
+    return table(['quantity', *PLANNERS], rows)
 
 
 def main(out_dir='runs/experiment') -> int:
     summary = run(out_dir)
     print("The paper's experiment: 10 deg sin(pi t) roll, 201 poses at 20 ms, servo 1 ms")
     print(summary_table(summary))
-    print(f'\nbags: {summary["jerk_optimal"]["bag"]}, {summary["cubic_spline"]["bag"]}')
-    print(f'plot: {Path(out_dir) / "experiment.png"}')
+    stream = summary['streaming']
+    print(f'\nstreaming: lag {stream["delay_s"] * 1e3:g} ms ({STREAM.horizon} cycles), solve '
+          f'p50 {stream["solve_time_p50_ms"]:.1f} ms, p99 {stream["solve_time_p99_ms"]:.1f} ms, '
+          f'max {stream["solve_time_max_ms"]:.0f} ms (lead {stream["lead_ms"]:g} ms); '
+          f'{stream["plans"]} plans, {stream["dropped"]} dropped, {stream["stalls"]} stalls')
+    print(f'bags and plot: {out_dir}')
     return 0

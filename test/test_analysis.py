@@ -149,11 +149,22 @@ def test_bag_without_servo_topics_is_a_clear_error(tmp_path, capsys):
 def test_paper_experiment(tmp_path):
     from jerk_planner.experiment import run
     summary = run(tmp_path)
-    optimal, cubic = summary['jerk_optimal'], summary['cubic_spline']
-    assert optimal['peak_jerk_ratio'] <= 1.0 + 1e-9
+    cubic = summary['cubic_spline']
     assert cubic['peak_jerk_ratio'] > 10
-    assert optimal['jerk_integral'] < cubic['jerk_integral'] / 10
-    assert optimal['roll_error_max_deg'] < cubic['roll_error_max_deg']
+    for name in ('free_optimum', 'm_part', 'anchored_0ms', 'anchored_2ms', 'anchored_5ms',
+                 'streaming'):
+        optimal = summary[name]
+        assert optimal['peak_jerk_ratio'] <= 1.0 + 1e-9, name
+        assert optimal['jerk_integral'] < cubic['jerk_integral'] / 10, name
+        assert optimal['roll_error_max_deg'] < cubic['roll_error_max_deg'], name
+    assert summary['free_optimum']['max_knot_shift_ms'] > 100
+    anchored = summary['anchored_0ms']
+    assert anchored['reference_roll_error_middle_max_deg'] < 0.1
+    assert summary['free_optimum']['reference_roll_error_middle_max_deg'] > 1
+    streaming = summary['streaming']
+    assert streaming['delay_s'] == pytest.approx(0.1)
+    assert streaming['stalls'] == 0
+    assert streaming['delayed_reference_roll_error_mean_deg'] < 0.5
     assert (tmp_path / 'experiment.png').stat().st_size > 20_000
     assert json.loads((tmp_path / 'summary.json').read_text())['actuator']['resonance_hz'] > 20
 

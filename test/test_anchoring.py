@@ -112,9 +112,9 @@ def test_infeasible_anchored_request_names_the_limit_and_a_feasible_stretch():
 
 
 @pytest.mark.parametrize('change, message', [
-    (dict(anchoring=Anchoring([0.0, 1.0])), 'expected 4 times'),
-    (dict(mode=Mode.MIN_TIME, execution_time=None), 'need mode fixed_time'),
-    (dict(execution_time=9.0), 'differs from the last nominal time'),
+    ({'anchoring': Anchoring([0.0, 1.0])}, 'expected 4 times'),
+    ({'mode': Mode.MIN_TIME, 'execution_time': None}, 'need mode fixed_time'),
+    ({'execution_time': 9.0}, 'differs from the last nominal time'),
 ])
 def test_bad_anchoring_is_rejected_naming_the_field(change, message):
     problem = Problem(np.arange(4.0)[:, None], Limits([1.0], [1.0], [1.0]),

@@ -150,7 +150,7 @@ def _set_parameters(nodes, **values):
 
 
 def test_anchored_timing_keeps_via_points_on_their_nominal_times(nodes):
-    """JointTrajectory time_from_start and Path stamps, with retiming_tolerance 0."""
+    """Take nominal times from time_from_start and from Path stamps, tolerance 0."""
     from jerk_planner.demo import path_request, timed_joint_request
     names = [f'leg_{i}' for i in range(1, 7)]
     _set_parameters(nodes, timing='anchored', retiming_tolerance=0.0)

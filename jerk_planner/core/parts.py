@@ -123,7 +123,8 @@ def plan_in_parts(problem: Problem, part_size: int, times=None,
         boundary = Boundary(velocity[first], acceleration[first], velocity[last],
                             acceleration[last])
         part_anchoring = None if anchoring is None else replace(
-            anchoring, nominal_times=times[first:last + 1] - times[first])
+            anchoring, nominal_times=times[first:last + 1] - times[first],
+            tolerance=anchoring.tolerances[first:last + 1])
         part = dataclasses.replace(problem, waypoints=problem.waypoints[first:last + 1],
                                    boundary=boundary,
                                    execution_time=float(times[last] - times[first]),

@@ -278,24 +278,31 @@ def _solve_with_active_rows(rows: _LimitRows, solve, y0, options):
 
 def _exactly_feasible(spline: KnotSpline, problem: Problem) -> bool:
     """Whether every limit holds exactly, and every anchored knot is within tolerance."""
-    return within_limits(exact_peaks(spline, problem.limits)) and (
-        retiming(problem, spline.intervals) <= _anchoring_tolerance(problem) + 1e-9)
+    return within_limits(exact_peaks(spline, problem.limits)) and _anchoring_holds(
+        problem, spline.intervals)
 
 
 def _is_anchored(problem):
     return problem.anchoring is not None and not problem.anchoring.is_free
 
 
-def _anchoring_tolerance(problem):
-    return np.inf if problem.anchoring is None else problem.anchoring.tolerance
+def _knot_deviations(problem: Problem, intervals) -> np.ndarray:
+    """t_k - nominal_k of the interior real knots, s."""
+    return _knot_time_rows(problem) @ intervals - problem.anchoring.nominal_times[1:-1]
+
+
+def _anchoring_holds(problem: Problem, intervals) -> bool:
+    if problem.anchoring is None or problem.waypoints.shape[0] < 3:
+        return True
+    return bool(np.all(np.abs(_knot_deviations(problem, intervals))
+                       <= problem.anchoring.tolerances[1:-1] + 1e-9))
 
 
 def retiming(problem: Problem, intervals) -> float:
     """Largest |t_k - nominal_k| over the real knots in s; 0 without anchoring."""
     if problem.anchoring is None or problem.waypoints.shape[0] < 3:
         return 0.0
-    deviation = _knot_time_rows(problem) @ intervals - problem.anchoring.nominal_times[1:-1]
-    return float(np.max(np.abs(deviation)))
+    return float(np.max(np.abs(_knot_deviations(problem, intervals))))
 
 
 def _total_time_constraint(intervals, extra=0):
@@ -340,17 +347,23 @@ def _anchor_rows(problem: Problem, scale, extra=0):
     >= 0 per knot. Returns (inequality, equality), either None.
     """
     anchoring = problem.anchoring
-    if anchoring is None or anchoring.tolerance == np.inf or problem.waypoints.shape[0] < 3:
+    if anchoring is None or problem.waypoints.shape[0] < 3:
         return None, None
     matrix = np.hstack([_knot_time_rows(problem), np.zeros((problem.waypoints.shape[0] - 2,
                                                             extra))])
     nominal = anchoring.nominal_times[1:-1] / scale
-    if anchoring.tolerance == 0:
-        return None, (lambda y: matrix @ y - nominal, lambda y: matrix)
-    tolerance = anchoring.tolerance / scale
-    both = np.vstack([-matrix, matrix])
-    return (lambda y: tolerance + both @ y - np.concatenate([-nominal, nominal]),
-            lambda y: both), None
+    tolerance = anchoring.tolerances[1:-1] / scale
+    exact, bounded = tolerance == 0, (tolerance > 0) & np.isfinite(tolerance)
+    equality = inequality = None
+    if np.any(exact):
+        rows, target = matrix[exact], nominal[exact]
+        equality = (lambda y: rows @ y - target, lambda y: rows)
+    if np.any(bounded):
+        both = np.vstack([-matrix[bounded], matrix[bounded]])
+        offset = np.concatenate([tolerance[bounded] + nominal[bounded],
+                                 tolerance[bounded] - nominal[bounded]])
+        inequality = (lambda y: offset + both @ y, lambda y: both)
+    return inequality, equality
 
 
 def _retiming_penalty(problem: Problem, h):
@@ -632,7 +645,7 @@ def _infeasible_fixed_time(model, duration, h0, iterations, started, options):
     spline = model.spline(h)
     ratios = exact_peaks(spline, problem.limits)
     limit, joint, ratio = ratios.worst()
-    if ratio <= 1 - 1e-9 and retiming(problem, h) <= _anchoring_tolerance(problem) + 1e-9:
+    if ratio <= 1 - 1e-9 and _anchoring_holds(problem, h):
         retry = _solve_jerk_at_time(model, duration, h, options)
         iterations += retry.iterations
         candidate = model.spline(retry.x * duration)
@@ -649,8 +662,9 @@ def _infeasible_fixed_time(model, duration, h0, iterations, started, options):
     else:
         t_min = _anchored_stretch(problem, ratios) * duration if (
             problem.boundary.is_at_rest) else None
+        tolerance = problem.anchoring.tolerances[1:-1]
         minimum = (f'with every via point within retiming_tolerance '
-                   f'{problem.anchoring.tolerance:g} s of its nominal time' + (
+                   f'{tolerance.min() if tolerance.size else 0:g} s of its nominal time' + (
                        '' if t_min is None else
                        f'; the least-peak plan scaled in time meets the limits at T = '
                        f'{t_min:.6g} s'))
@@ -711,7 +725,11 @@ def plan(problem: Problem, initial_intervals=None,
         h0 = np.maximum(h0, problem.min_interval)
         h0 *= duration / h0.sum()
         result = _solve_jerk_at_time(model, duration, h0, options)
-        spline = model.spline(result.x * duration)
+        h = result.x * duration
+        if not (np.all(np.isfinite(h)) and np.all(h >= problem.min_interval * (1 - 1e-6))
+                and abs(h.sum() - duration) <= 1e-6 * duration):
+            h = h0
+        spline = model.spline(h)
         if _exactly_feasible(spline, problem):
             return _finish(problem, spline, PlanStatus.OK, result.iterations, started,
                            f'fixed_time T={duration:g} s, '

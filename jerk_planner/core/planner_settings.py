@@ -50,6 +50,7 @@ DEFAULTS = {
     'timing': 'free',
     'retiming_tolerance': 0.0,
     'retiming_weight': 0.0,
+    'retiming_free_ends': 0.0,
 }
 
 DESCRIPTIONS = {
@@ -76,6 +77,8 @@ DESCRIPTIONS = {
     'retiming_tolerance': 'anchored: largest shift of a via point from its nominal time, s '
                           '(0: exactly on time)',
     'retiming_weight': 'anchored: penalty on the squared shifts, added to the jerk integral',
+    'retiming_free_ends': 'anchored: via points this close to the start or end keep free '
+                          'times (room to accelerate into a moving reference), s',
 }
 
 READ_ONLY = ('joint_names', 'servo_period')
@@ -116,6 +119,7 @@ class PlannerSettings:
     timing: str = 'free'
     retiming_tolerance: float = 0.0
     retiming_weight: float = 0.0
+    retiming_free_ends: float = 0.0
 
     @classmethod
     def from_parameters(cls, parameters: dict) -> 'PlannerSettings':
@@ -169,4 +173,5 @@ class PlannerSettings:
                    _non_negative('instruction_cycle', values['instruction_cycle']), platform,
                    values['timing'],
                    _non_negative('retiming_tolerance', values['retiming_tolerance']),
-                   _non_negative('retiming_weight', values['retiming_weight']))
+                   _non_negative('retiming_weight', values['retiming_weight']),
+                   _non_negative('retiming_free_ends', values['retiming_free_ends']))

@@ -165,9 +165,10 @@ class Anchoring:
     ----------
     nominal_times : ndarray, shape (m,)
         Time of every real via point in s, from 0, strictly increasing; the last one is T.
-    tolerance : float
-        Largest allowed |t_k - nominal_k| of every real knot, s; 0 keeps the nominal times
-        exactly (only the virtual knots move), ``inf`` leaves the times free.
+    tolerance : float or ndarray, shape (m,)
+        Largest allowed |t_k - nominal_k| of every real knot (or of each), s; 0 keeps the
+        nominal times exactly (only the virtual knots move), ``inf`` leaves them free. The
+        first and last via points are always at 0 and T.
     weight : float
         Penalty on the sum of squared deviations, added to the jerk integral (objective
         units per s^2); 0 for none.
@@ -190,23 +191,37 @@ class Anchoring:
             raise ProblemError(f'nominal_times: must increase, point {index + 1} is at '
                                f'{times[index + 1]:g} s after {times[index]:g} s')
         object.__setattr__(self, 'nominal_times', times)
-        for name in ('tolerance', 'weight'):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
-                    value >= 0) or (name == 'weight' and not np.isfinite(value)):
-                raise ProblemError(f'retiming_{name}: must be a number >= 0, got {value!r}')
+        tolerance = np.array(self.tolerance, dtype=float) if not isinstance(
+            self.tolerance, bool) else np.array(np.nan)
+        if tolerance.shape not in ((), times.shape) or not np.all(tolerance >= 0):
+            raise ProblemError(f'retiming_tolerance: must be a number >= 0 or one per via '
+                               f'point, got {self.tolerance!r}')
+        if tolerance.ndim:
+            tolerance.setflags(write=False)
+            object.__setattr__(self, 'tolerance', tolerance)
+        weight = self.weight
+        if isinstance(weight, bool) or not isinstance(weight, (int, float)) or not (
+                np.isfinite(weight) and weight >= 0):
+            raise ProblemError(f'retiming_weight: must be a number >= 0, got {weight!r}')
 
     @property
     def duration(self) -> float:
         return float(self.nominal_times[-1])
 
     def __repr__(self):
+        tolerance = _array_repr(self.tolerance) if np.ndim(self.tolerance) else self.tolerance
         return (f'Anchoring(nominal_times={_array_repr(self.nominal_times)}, '
-                f'tolerance={self.tolerance!r}, weight={self.weight!r})')
+                f'tolerance={tolerance!r}, weight={self.weight!r})')
+
+    @property
+    def tolerances(self) -> np.ndarray:
+        """Return the tolerance of every via point, s, shape (m,)."""
+        return np.broadcast_to(np.asarray(self.tolerance, dtype=float),
+                               self.nominal_times.shape)
 
     @property
     def is_free(self) -> bool:
-        return self.tolerance == np.inf and self.weight == 0
+        return bool(np.all(self.tolerances[1:-1] == np.inf)) and self.weight == 0
 
 
 @dataclass(frozen=True, repr=False)

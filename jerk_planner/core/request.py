@@ -168,7 +168,10 @@ def plan_request(settings, waypoints, requested_time=None, start: MotionState = 
         if settings.mode is not Mode.FIXED_TIME:
             raise ProblemError(f'timing: anchored needs mode fixed_time, got '
                                f'{settings.mode.value}')
-        anchoring = Anchoring(times, settings.retiming_tolerance, settings.retiming_weight)
+        ends = settings.retiming_free_ends
+        tolerance = np.where((times < ends) | (times > times[-1] - ends), np.inf,
+                             settings.retiming_tolerance)
+        anchoring = Anchoring(times, tolerance, settings.retiming_weight)
     elif times is not None and settings.mode is Mode.FIXED_TIME:
         anchoring = Anchoring(times, tolerance=math.inf)
     if times is not None:

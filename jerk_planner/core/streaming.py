@@ -1,0 +1,245 @@
+# Copyright 2026 jerk_planner developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+
+"""
+Receding-horizon planning of a pose stream (issue #8).
+
+A new via point arrives every instruction cycle: point k arrives at ``k * cycle`` and is
+due at ``k * cycle + delay``, with ``delay = horizon * cycle``. On every arrival a new plan
+takes over ``lead`` seconds later from the state (position, velocity, acceleration) that
+the running plan commands then, so the command stays C2 across every switch. It runs
+through the points still due after the takeover, each anchored at its due time (within
+``retiming_tolerance``), and ends at the newest point with the stream's velocity and
+acceleration there, estimated by second-order backward differences (at rest at the end
+of the stream). The command lags the stream by exactly ``delay``.
+
+A plan that cannot meet the limits is dropped and the running one continues; it reaches
+its own last point ``horizon - 1`` cycles after the next takeover, so up to
+``horizon - 2`` plans in a row may fail before the command would stop short (a stall).
+"""
+
+from dataclasses import dataclass, replace
+import time
+
+import numpy as np
+
+from .planner import Plan, plan
+from .problem import Anchoring, Boundary, Limits, Mode, Problem
+from .request import MotionState
+from .sampling import sample_times, Samples
+from .sqp import SolverOptions
+
+#: Estimated end velocity and acceleration are capped at this share of their limits.
+END_STATE_CAP = 0.9
+
+
+@dataclass(frozen=True)
+class StreamSettings:
+    """
+    How a stream is planned.
+
+    Attributes
+    ----------
+    cycle : float
+        Instruction cycle: time between consecutive points of the stream, s.
+    horizon : int
+        H, the number of cycles by which the command lags the stream (>= 2).
+    lead : float
+        Time from a point's arrival to the takeover of the plan that includes it, s; at
+        most the cycle, and more than the planning time.
+    retiming_tolerance : float
+        Largest shift of a via point from its due time, s.
+
+    """
+
+    cycle: float
+    horizon: int
+    lead: float
+    retiming_tolerance: float = 0.0
+
+    def __post_init__(self):
+        if not (self.cycle > 0 and np.isfinite(self.cycle)):
+            raise ValueError(f'cycle: must be a positive number of seconds, got {self.cycle!r}')
+        if not (isinstance(self.horizon, int) and self.horizon >= 2):
+            raise ValueError(f'horizon: must be an integer >= 2 cycles, got {self.horizon!r}')
+        if not (0 < self.lead <= self.cycle):
+            raise ValueError(f'lead: must be in (0, cycle = {self.cycle:g} s], '
+                             f'got {self.lead!r}')
+
+    @property
+    def delay(self) -> float:
+        return self.horizon * self.cycle
+
+
+def end_state(points, index, cycle, limits: Limits, final: bool):
+    """Velocity and acceleration of the stream at point ``index`` (backward differences)."""
+    zeros = np.zeros(points.shape[1])
+    if final or index == 0:
+        return zeros, zeros
+    back = points[max(index - 2, 0):index + 1]
+    if back.shape[0] == 2:
+        velocity = (back[1] - back[0]) / cycle
+        acceleration = zeros
+    else:
+        velocity = (3 * back[2] - 4 * back[1] + back[0]) / (2 * cycle)
+        acceleration = (back[2] - 2 * back[1] + back[0]) / cycle**2
+    return (np.clip(velocity, -END_STATE_CAP * limits.velocity, END_STATE_CAP * limits.velocity),
+            np.clip(acceleration, -END_STATE_CAP * limits.acceleration,
+                    END_STATE_CAP * limits.acceleration))
+
+
+def horizon_problem(points, index, takeover, start: MotionState, stream: StreamSettings,
+                    limits: Limits, servo_period=0.001, min_interval=0.001,
+                    final=False) -> Problem | None:
+    """
+    Build the anchored problem of the plan that takes over at ``takeover`` after point ``index``.
+
+    ``points`` are the stream's points so far, shape (k, N), point j due at
+    ``j * cycle + delay``; ``takeover`` is on the same clock (s). None when no point is
+    due late enough after the takeover.
+    """
+    due = np.arange(index + 1) * stream.cycle + stream.delay - takeover
+    ahead = np.flatnonzero(due >= 2 * min_interval + 1e-12)
+    if ahead.size == 0:
+        return None
+    velocity, acceleration = end_state(points, index, stream.cycle, limits, final)
+    waypoints = np.vstack([start.positions, points[ahead]])
+    times = np.concatenate([[0.0], np.round(due[ahead] / servo_period) * servo_period])
+    boundary = Boundary(start.velocities, start.accelerations, velocity, acceleration)
+    return Problem(waypoints, limits, boundary=boundary, min_interval=min_interval,
+                   servo_period=servo_period,
+                   anchoring=Anchoring(times, stream.retiming_tolerance))
+
+
+@dataclass(frozen=True)
+class StreamRun:
+    """
+    The command a stream produced, and how its plans went.
+
+    Attributes
+    ----------
+    samples : Samples
+        The executed command at the servo period, from the first arrival (t = 0).
+    takeovers : ndarray
+        Start time of every executed plan, s.
+    plans : tuple of Plan
+        The executed plans, in order.
+    solve_times : ndarray
+        Wall time of every planning call, s.
+    dropped : int
+        Plans that were not feasible (the running plan continued).
+    stalls : int
+        Times the command reached the end of a plan before the next took over.
+    delay : float
+        Nominal lag of the command behind the stream, s.
+    lateness : ndarray
+        For every executed plan, how much later than due it reaches its newest point, s
+        (0 when anchored; positive while the command catches up).
+
+    """
+
+    samples: Samples
+    takeovers: np.ndarray
+    plans: tuple
+    solve_times: np.ndarray
+    dropped: int
+    stalls: int
+    delay: float
+    lateness: np.ndarray
+
+
+def run_stream(points, stream: StreamSettings, limits: Limits, servo_period=0.001,
+               min_interval=0.001, options: SolverOptions = SolverOptions()) -> StreamRun:
+    """Plan a whole stream point by point as it would arrive, and execute the plans."""
+    points = np.asarray(points, dtype=float)
+    zeros = np.zeros(points.shape[1])
+    pieces = []
+    solve_times = []
+    lateness = []
+    dropped = 0
+    steps = int(round(stream.lead / servo_period))
+    for index in range(1, points.shape[0]):
+        takeover = round((index * stream.cycle) / servo_period + steps) * servo_period
+        if pieces:
+            start_time, running = pieces[-1]
+            start = MotionState.of_plan(running, takeover - start_time)
+        else:
+            start = MotionState(points[0], zeros, zeros)
+        problem = horizon_problem(points, index, takeover, start, stream, limits, servo_period,
+                                  min_interval, final=index == points.shape[0] - 1)
+        if problem is None:
+            continue
+        started = time.perf_counter()
+        result = _plan_with_fallbacks(problem, options)
+        solve_times.append(time.perf_counter() - started)
+        if result.feasible:
+            pieces.append((takeover, result))
+            lateness.append(takeover + result.execution_time
+                            - (index * stream.cycle + stream.delay))
+        else:
+            dropped += 1
+    samples, stalls = _executed(pieces, points[0], servo_period)
+    return StreamRun(samples, np.array([t for t, _ in pieces]),
+                     tuple(p for _, p in pieces), np.array(solve_times), dropped, stalls,
+                     stream.delay, np.array(lateness))
+
+
+def _plan_with_fallbacks(problem: Problem, options) -> Plan:
+    """
+    Plan anchored, with fallbacks for a stream the limits cannot follow on time.
+
+    Failing anchored, let the buffered points move in time (only the newest stays due at
+    T); failing that, reach the newest point as early as the limits allow,
+    which is later than due (the command falls behind and catches up later); failing that
+    too, also end at rest there.
+    """
+    result = plan(problem, options=options)
+    if result.feasible:
+        return result
+    free = replace(problem, anchoring=replace(problem.anchoring, tolerance=np.inf))
+    result = plan(free, options=options)
+    if result.feasible:
+        return result
+    late = replace(free, mode=Mode.MIN_TIME, execution_time=None, anchoring=None)
+    result = plan(late, options=options)
+    if result.feasible or problem.boundary.is_at_rest:
+        return result
+    zeros = np.zeros(problem.joint_count)
+    return plan(replace(late, boundary=replace(late.boundary, end_velocity=zeros,
+                                               end_acceleration=zeros)), options=options)
+
+
+def _executed(pieces, first_point, period):
+    """Sample the command on the servo grid: each plan from its takeover to the next one."""
+    end = pieces[-1][0] + pieces[-1][1].execution_time if pieces else period
+    grid = sample_times(end, period)
+    columns = [np.tile(first_point, (grid.size, 1))] + [
+        np.zeros((grid.size, first_point.size)) for _ in range(3)]
+    stalls = 0
+    for number, (takeover, result) in enumerate(pieces):
+        until = pieces[number + 1][0] if number + 1 < len(pieces) else np.inf
+        finish = takeover + result.execution_time
+        if finish < until - 1e-9:
+            stalls += number + 1 < len(pieces)
+        window = (grid >= takeover - 1e-9) & (grid < until - 1e-9)
+        local = np.clip(grid[window] - takeover, 0, result.execution_time)
+        poly = result.spline.ppoly()
+        inside = grid[window] - takeover <= result.execution_time + 1e-9
+        for column, order in zip(columns, range(4)):
+            values = poly(local, order)
+            if order:
+                values[~inside] = 0
+            column[window] = values
+    return Samples(grid, *columns), stalls

@@ -1,0 +1,90 @@
+# Copyright 2026 jerk_planner developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+
+"""Receding-horizon planning of a pose stream (issue #8)."""
+
+from jerk_planner.core.problem import Limits
+from jerk_planner.core.sampling import sampled_peaks
+from jerk_planner.core.streaming import run_stream, StreamSettings
+import numpy as np
+import pytest
+
+LIMITS = Limits([0.5, 0.5], [4.0, 4.0], [60.0, 60.0])
+CYCLE = 0.02
+
+
+def smooth_stream(count=60):
+    """Return a stream that starts and ends at rest with zero acceleration (quintic)."""
+    s = np.arange(count) / (count - 1)
+    ramp = 10 * s**3 - 15 * s**4 + 6 * s**5
+    return np.column_stack([0.03 * ramp, 0.2 * (s * (1 - s))**3])
+
+
+def abrupt_stream(count=60):
+    """Return a sine that starts with a velocity step, which anchoring cannot follow."""
+    t = np.arange(count) * CYCLE
+    return np.column_stack([0.02 * np.sin(np.pi * t), 0.01 * np.sin(2 * np.pi * t)])
+
+
+def assert_continuous_within_limits(run, limits=LIMITS):
+    samples = run.samples
+    assert np.all(sampled_peaks(samples, limits).ratios <= 1)
+    period = np.diff(samples.times)
+    assert np.allclose(period[:-1], 1e-3) and 0 < period[-1] <= 1e-3 + 1e-12
+    # C2 across every switch: acceleration changes at most by jerk limit * dt per step,
+    # velocity and position follow from it without jumps.
+    steps = np.abs(np.diff(samples.accelerations, axis=0)) / period[:, None]
+    assert np.all(steps <= limits.jerk * (1 + 1e-6))
+    assert np.all(np.abs(np.diff(samples.velocities, axis=0)) <= limits.acceleration * 1e-3
+                  * (1 + 1e-6))
+    for k in range(1, len(run.plans)):
+        before, after = run.plans[k - 1].spline.ppoly(), run.plans[k].spline.ppoly()
+        offset = run.takeovers[k] - run.takeovers[k - 1]
+        for order in range(3):
+            np.testing.assert_allclose(after(0.0, order), before(offset, order), atol=1e-9)
+
+
+@pytest.mark.parametrize('horizon', [2, 4])
+def test_anchored_stream_passes_every_point_on_time_and_stays_c2(horizon):
+    points = smooth_stream()
+    stream = StreamSettings(CYCLE, horizon, lead=0.01)
+    run = run_stream(points, stream, LIMITS)
+    assert run.dropped == 0 and run.stalls == 0
+    assert np.all(np.abs(run.lateness) < 1e-9)
+    assert_continuous_within_limits(run)
+    due = np.round((np.arange(points.shape[0]) * CYCLE + stream.delay) * 1000).astype(int)
+    np.testing.assert_allclose(run.samples.positions[due[1:]], points[1:], atol=1e-9)
+    np.testing.assert_allclose(run.samples.velocities[-1], 0, atol=1e-12)
+
+
+def test_stream_with_a_velocity_step_falls_behind_and_catches_up():
+    points = abrupt_stream()
+    stream = StreamSettings(CYCLE, 3, lead=0.01)
+    run = run_stream(points, stream, LIMITS)
+    assert run.stalls == 0
+    assert run.lateness.max() > 0
+    assert_continuous_within_limits(run)
+    due = np.round((np.arange(points.shape[0]) * CYCLE + stream.delay) * 1000).astype(int)
+    middle = slice(points.shape[0] // 2, -5)
+    np.testing.assert_allclose(run.samples.positions[due[middle]], points[middle], atol=1e-6)
+
+
+@pytest.mark.parametrize('arguments, message', [
+    ((0.0, 3, 0.01), 'cycle: must be a positive'), ((0.02, 1, 0.01), 'horizon: must be'),
+    ((0.02, 3, 0.03), 'lead: must be in'),
+])
+def test_bad_stream_settings_are_rejected(arguments, message):
+    with pytest.raises(ValueError, match=message):
+        StreamSettings(*arguments)
