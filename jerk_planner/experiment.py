@@ -49,7 +49,6 @@ from .core.problem_file import read_yaml
 from .core.request import plan_request
 from .core.sampling import sample_times, Samples
 from .core.servo_model import ActuatorParameters, ServoModel
-from .core.sqp import SolverOptions
 from .core.stewart import check_reachable, forward_kinematics
 from .core.streaming import run_stream, StreamSettings
 from .report import table
@@ -119,9 +118,7 @@ def _plans(settings, times, strokes):
         if not result.feasible:
             raise RuntimeError(f'{name}: {result.message}')
         candidates[name] = (result.samples, 0.0, result.max_retiming)
-    stream = run_stream(strokes, STREAM, settings.limits, period, settings.min_interval,
-                        SolverOptions(diagnose_infeasible=False, max_iterations=60,
-                                      activation_rounds=3))
+    stream = run_stream(strokes, STREAM, settings.limits, period, settings.min_interval)
     candidates['streaming'] = (stream.samples, stream.delay, None)
     return candidates, stream
 

@@ -16,22 +16,24 @@
 The ``planner`` node (node name ``jerk_planner``): waypoints in, jerk-optimal trajectory out.
 
 Subscribes ``~/waypoints`` (geometry_msgs/PoseArray, platform poses in ``frame_id``),
-``~/path`` (nav_msgs/Path, poses whose stamps give their nominal times) and
+``~/path`` (nav_msgs/Path, poses whose stamps give their nominal times),
 ``~/joint_waypoints`` (trajectory_msgs/JointTrajectory, positions with optional
-time_from_start, joints matched by name); publishes ``~/joint_trajectory`` (every servo
-period) and ``~/knot_trajectory`` (the knots) with RELIABLE + TRANSIENT_LOCAL QoS,
-depth 1, and ``/diagnostics``; serves ``~/replan`` (std_srvs/Trigger). Planning runs on a
-worker thread, the newest request first, so parameter and replan services stay responsive.
+time_from_start, joints matched by name) and ``~/pose_stream``
+(geometry_msgs/PoseStamped, one pose every ``instruction_cycle``, planned over a receding
+horizon). Publishes ``~/joint_trajectory`` (every servo period) and ``~/knot_trajectory``
+(the knots) with RELIABLE + TRANSIENT_LOCAL QoS, depth 1, and ``/diagnostics``; serves
+``~/replan`` (std_srvs/Trigger). Planning runs on a worker thread, the newest request
+first, so parameter and replan services stay responsive.
 """
 
 import array
 from concurrent.futures import Future
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import threading
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import PoseArray
+from geometry_msgs.msg import PoseArray, PoseStamped
 from nav_msgs.msg import Path
 import numpy as np
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
@@ -48,12 +50,13 @@ from trajectory_msgs.msg import JointTrajectory
 from .cdr import encode_joint_trajectory
 from .core.planner_settings import DEFAULTS, DESCRIPTIONS, PlannerSettings, READ_ONLY
 from .core.poses import PLATFORM_KEYS
-from .core.problem import ProblemError
-from .core.request import MotionState, plan_request
+from .core.problem import Mode, ProblemError
+from .core.request import check_strokes, MotionState, plan_request
 from .core.stewart import check_reachable, KinematicsError
+from .core.streaming import horizon_problem, plan_horizon, with_stop
 from .messages import diagnostic_status, NANOSECONDS
 from .waypoint_messages import (joint_waypoints_from_message, path_from_message,
-                                poses_from_message)
+                                pose_arrays, poses_from_message)
 
 LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                      reliability=ReliabilityPolicy.RELIABLE,
@@ -66,6 +69,13 @@ RANGES = {'servo_period': (1e-4, 0.1), 'execution_time': (1e-3, 3600.0),
 
 
 @dataclass(frozen=True)
+class _StreamWindow:
+    """Arrival times (ns) of the strokes of a stream request."""
+
+    arrivals_ns: np.ndarray
+
+
+@dataclass(frozen=True)
 class _Request:
     """Joint-space waypoints waiting for the worker, with the future of a replan call."""
 
@@ -75,6 +85,23 @@ class _Request:
     future: Future | None = None
     cycle: float = 0.0
     times: np.ndarray | None = None
+    stream: _StreamWindow | None = None
+
+
+@dataclass
+class _Stream:
+    """
+    A running pose stream: its recent strokes and their times (ns).
+
+    A pose's time is its header stamp; without one, one instruction cycle after the
+    previous pose's, unless it arrived more than half a cycle later than that (a slow
+    producer), then half a cycle before its arrival. Each pose is due ``stream.horizon``
+    cycles after its time.
+    """
+
+    points: list
+    arrivals_ns: list
+    last_received_ns: int
 
 
 @dataclass(frozen=True)
@@ -100,6 +127,9 @@ class PlannerNode(Node):
         self.diagnostics_publisher = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_subscription(PoseArray, '~/waypoints', self._on_poses, 10)
         self.create_subscription(Path, '~/path', self._on_path, 10)
+        self.create_subscription(PoseStamped, '~/pose_stream', self._on_stream_pose, 50)
+        self._stream = None
+        self.create_timer(0.01, self._check_stream_end)
         self.create_subscription(JointTrajectory, '~/joint_waypoints', self._on_joints, 10)
         self.create_service(Trigger, '~/replan', self._on_replan,
                             callback_group=ReentrantCallbackGroup())
@@ -170,6 +200,60 @@ class PlannerNode(Node):
         self._submit(_Request(strokes, None, source, cycle=settings.instruction_cycle,
                               times=times[0] if times else None))
 
+    def _on_stream_pose(self, message):
+        """Add a pose to the stream and plan the horizon that ends at it."""
+        settings = self.settings
+        try:
+            if settings.stream is None:
+                raise ProblemError('pose_stream: set instruction_cycle > 0 to stream poses')
+            if settings.platform is None:
+                raise ProblemError('pose_stream: no platform geometry configured (platform.*)')
+            if message.header.frame_id and message.header.frame_id != settings.frame_id:
+                raise ProblemError(f'header.frame_id: {message.header.frame_id!r} is not the '
+                                   f'configured frame {settings.frame_id!r}')
+            positions, quaternions = pose_arrays([message.pose])
+            stroke = check_reachable(settings.platform, positions, quaternions)[0]
+        except (ProblemError, KinematicsError) as error:
+            self._report_rejected(str(error))
+            return
+        now = self.get_clock().now().nanoseconds
+        stamp = message.header.stamp.sec * NANOSECONDS + message.header.stamp.nanosec
+        with self._condition:
+            stream = self._stream
+            if stream is None:
+                self._stream = _Stream([stroke], [stamp or now], now)
+                return
+            if stamp == 0:
+                cycle = int(round(settings.stream.cycle * NANOSECONDS))
+                stamp = max(stream.arrivals_ns[-1] + cycle, now - cycle // 2)
+            if stamp <= stream.arrivals_ns[-1]:
+                self._report_rejected(f'pose_stream: header.stamp {stamp / 1e9:.6f} s is not '
+                                      f'after the previous pose')
+                return
+            stream.points.append(stroke)
+            stream.arrivals_ns.append(stamp)
+            stream.last_received_ns = now
+            keep = settings.stream.horizon + 3
+            del stream.points[:-keep], stream.arrivals_ns[:-keep]
+            window = _StreamWindow(np.array(stream.arrivals_ns))
+            points = np.array(stream.points)
+        self._submit(_Request(points, None, 'pose_stream', stream=window), acknowledge=False)
+
+    def _check_stream_end(self):
+        """End a stream silent for three cycles: stop at its last pose as soon as possible."""
+        settings = self.settings
+        with self._condition:
+            stream = self._stream
+            if stream is None or settings.stream is None or (
+                    self.get_clock().now().nanoseconds - stream.last_received_ns
+                    < 3 * settings.stream.cycle * NANOSECONDS):
+                return
+            self._stream = None
+            if len(stream.points) < 2:
+                return
+        self._submit(_Request(np.array(stream.points[-1:]), None, 'pose_stream stop'),
+                     acknowledge=False)
+
     def _on_joints(self, message):
         settings = self.settings
         try:
@@ -199,15 +283,17 @@ class PlannerNode(Node):
             response.success, response.message = False, 'planning did not finish in 60 s'
         return response
 
-    def _submit(self, request):
-        self._send_diagnostics(diagnostic_status(
-            'jerk_planner: request', DiagnosticStatus.OK,
-            f'accepted {request.waypoints.shape[0]} waypoints from {request.source}',
-            {'waypoints': request.waypoints.shape[0], 'source': request.source}))
+    def _submit(self, request, acknowledge=True):
+        if acknowledge:
+            self._send_diagnostics(diagnostic_status(
+                'jerk_planner: request', DiagnosticStatus.OK,
+                f'accepted {request.waypoints.shape[0]} waypoints from {request.source}',
+                {'waypoints': request.waypoints.shape[0], 'source': request.source}))
         with self._condition:
             superseded = self._pending
             self._pending = request
-            self._last_request = request
+            if not request.source.startswith('pose_stream'):
+                self._last_request = request
             self._condition.notify()
         if superseded is not None and superseded.future is not None:
             superseded.future.set_result((False, 'superseded by a newer request'))
@@ -267,10 +353,47 @@ class PlannerNode(Node):
         raise ProblemError(f'planning took longer than its lead time in '
                            f'{MAX_PLANNING_ATTEMPTS} attempts (last lead {lead:.3f} s)')
 
+    def _plan_stream(self, settings, request):
+        """
+        Plan one horizon of a stream (:mod:`jerk_planner.core.streaming`).
+
+        A plan finished after its takeover instant is dropped, and the running one
+        continues, so the command never jumps.
+        """
+        window = request.stream
+        stamp, start = self._takeover(settings, settings.stream.lead)
+        if start is None:
+            zeros = np.zeros(request.waypoints.shape[1])
+            start = MotionState(request.waypoints[0], zeros, zeros)
+        problem = horizon_problem(request.waypoints,
+                                  (window.arrivals_ns - stamp) / NANOSECONDS, 0.0, start,
+                                  settings.stream, settings.limits, settings.servo_period,
+                                  settings.min_interval)
+        if problem is None:
+            raise ProblemError('pose_stream: no pose is due after the takeover; raise '
+                               'stream.horizon')
+        result = check_strokes(with_stop(plan_horizon(problem)), settings)
+        if not result.feasible:
+            return result, stamp, None
+        messages = self._messages(result, stamp, settings)
+        late = self.get_clock().now().nanoseconds - stamp
+        if late > 0:
+            raise ProblemError(f'pose_stream: the plan was ready {late / 1e6:.1f} ms after '
+                               f'its takeover (solved in {result.solve_time_s * 1e3:.1f} ms: '
+                               f'{result.message}); dropped (raise stream.lead_time)')
+        return result, stamp, messages
+
     def _plan_and_publish(self, request):
         settings = self.settings
         try:
-            result, stamp, messages = self._plan_in_time(settings, request)
+            if request.stream is not None:
+                result, stamp, messages = self._plan_stream(settings, request)
+            elif request.source == 'pose_stream stop':
+                result, stamp, messages = self._plan_in_time(
+                    replace(settings, mode=Mode.MIN_TIME, timing='free', part_size=0),
+                    request)
+            else:
+                result, stamp, messages = self._plan_in_time(settings, request)
         except ProblemError as error:
             self._report_rejected(str(error))
             return False, str(error)

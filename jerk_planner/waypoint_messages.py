@@ -37,7 +37,7 @@ def stamp_seconds(stamp) -> float:
 
 def poses_from_message(message):
     """Positions (k, 3) and unit quaternions (k, 4) of a PoseArray; ProblemError if bad."""
-    return _pose_arrays(message.poses)
+    return pose_arrays(message.poses)
 
 
 def path_from_message(message):
@@ -47,7 +47,7 @@ def path_from_message(message):
     Pose i is due ``poses[i].header.stamp - header.stamp`` seconds after the plan takes
     over, the same convention as a JointTrajectory's time_from_start.
     """
-    positions, quaternions = _pose_arrays([p.pose for p in message.poses])
+    positions, quaternions = pose_arrays([p.pose for p in message.poses])
     start = stamp_seconds(message.header.stamp)
     times = np.array([stamp_seconds(p.header.stamp) - start for p in message.poses])
     if times.size and (np.any(times < 0) or np.any(np.diff(times) <= 0)):
@@ -57,7 +57,8 @@ def path_from_message(message):
     return positions, quaternions, times
 
 
-def _pose_arrays(poses):
+def pose_arrays(poses):
+    """Positions (k, 3) and unit quaternions (k, 4) of geometry_msgs/Pose objects."""
     count = len(poses)
     data = np.array([[p.position.x, p.position.y, p.position.z, p.orientation.x,
                       p.orientation.y, p.orientation.z, p.orientation.w]

@@ -182,6 +182,66 @@ def test_anchored_timing_keeps_via_points_on_their_nominal_times(nodes):
         _set_parameters(nodes, timing='free')
 
 
+def test_pose_stream_is_planned_over_a_receding_horizon(nodes):
+    """
+    Stream one PoseStamped every 20 ms: C2 across every switch, limits, a stop at rest.
+
+    How many horizon plans meet their lead time depends on the machine's load; it is
+    printed, not asserted. Every plan ends at rest, so a late one never leaves the servo
+    halting from speed.
+    """
+    import time
+    from geometry_msgs.msg import PoseStamped
+    from scipy.spatial.transform import Rotation
+    client = nodes.client
+    client.wait(lambda: client.servo.get('state') == 'idle', WAIT, 'the servo to hold')
+    publisher = client.node.create_publisher(PoseStamped, '/jerk_planner/pose_stream', 50)
+    client.wait(lambda: publisher.get_subscription_count() > 0, WAIT, 'the planner')
+    geometry = load_platform(PARAMS)
+    identity = np.array([0, 0, 0, 1.0])
+    if not np.allclose(client.plans[-1].points[-1].positions,
+                       strokes(geometry, geometry.home_position, identity)[0], atol=1e-9):
+        home = pose_request(geometry.home_position[None, :], identity[None, :])
+        _send(nodes, client.poses, home, len(client.plans))
+        client.wait(lambda: client.servo.get('state') == 'idle', WAIT, 'the servo at home')
+    s = np.linspace(0, 1, 40)
+    roll = np.radians(2.0) * (10 * s**3 - 15 * s**4 + 6 * s**5)
+    quaternions = Rotation.from_euler('x', roll[:, None]).as_quat()
+    position = geometry.home_position
+    first = len(client.plans)
+    started = time.monotonic()
+    for index, quaternion in enumerate(quaternions):
+        message = PoseStamped()
+        message.header.frame_id = 'base_link'
+        message.pose = pose_request(position[None, :], quaternion[None, :]).poses[0]
+        publisher.publish(message)
+        deadline = started + 0.02 * (index + 1)
+        while time.monotonic() < deadline:
+            client.spin(max(deadline - time.monotonic(), 0.0))
+    target = strokes(geometry, position, quaternions[-1])[0]
+    client.wait(lambda: len(client.plans) > first and np.allclose(
+        client.plans[-1].points[-1].positions, target, atol=1e-9) and np.allclose(
+        client.plans[-1].points[-1].velocities, 0, atol=1e-12), WAIT, 'the stop at rest')
+    plans = client.plans[first:]
+    late = sum('ready' in m and 'after its takeover' in m for m in client.planner_messages)
+    print(f'pose_stream: {len(plans)} plans for {len(quaternions)} poses, {late} too late')
+    for plan in plans:
+        np.testing.assert_allclose(plan.points[-1].velocities, 0, atol=1e-12)
+        np.testing.assert_allclose(plan.points[-1].accelerations, 0, atol=1e-9)
+    for before, after in zip(plans[:-1], plans[1:]):
+        switch = (after.header.stamp.sec - before.header.stamp.sec) * 10**9 + (
+            after.header.stamp.nanosec - before.header.stamp.nanosec)
+        old, new = _points(before), _points(after)
+        assert 0 < switch and switch % 1_000_000 == 0
+        index = min(switch // 1_000_000, len(before.points) - 1)
+        for k in range(3):
+            np.testing.assert_allclose(new[k][0], old[k][index], atol=1e-9)
+        assert_within_limits(after)
+    client.wait(lambda: client.planner_messages[-1].startswith('min_time'), WAIT,
+                "the stop's diagnostics")
+    client.node.destroy_publisher(publisher)
+
+
 def test_bad_request_is_rejected_and_the_last_plan_stays(nodes):
     plans = len(nodes.client.plans)
     last = nodes.client.plans[-1]

@@ -83,7 +83,7 @@ def test_stream_with_a_velocity_step_falls_behind_and_catches_up():
 
 @pytest.mark.parametrize('arguments, message', [
     ((0.0, 3, 0.01), 'cycle: must be a positive'), ((0.02, 1, 0.01), 'horizon: must be'),
-    ((0.02, 3, 0.03), 'lead: must be in'),
+    ((0.02, 3, 0.05), 'lead: must be in'),
 ])
 def test_bad_stream_settings_are_rejected(arguments, message):
     with pytest.raises(ValueError, match=message):

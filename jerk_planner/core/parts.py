@@ -152,11 +152,15 @@ def plan_in_parts(problem: Problem, part_size: int, times=None,
         parts.append(result)
         starts.append(first_index)
         first_index = last_index
-    return _joined(problem, parts, started)
+    return join_plans(problem, parts, started)
 
 
-def _joined(problem, parts, started):
-    """One plan from consecutive part plans that share their junction knots."""
+def join_plans(problem: Problem, parts, started: float) -> Plan:
+    """
+    Join consecutive plans that share their junction knots into one verified plan.
+
+    ``started`` is the ``time.perf_counter()`` reading when planning began.
+    """
     offsets = np.cumsum([0] + [p.spline.times.size - 1 for p in parts[:-1]])
     spline = KnotSpline(np.concatenate([p.intervals for p in parts]),
                         np.vstack([parts[0].spline.positions[:1]]

@@ -25,6 +25,7 @@ import math
 from .poses import platform_from_parameters
 from .problem import Limits, Mode, ProblemError, Weights
 from .stewart import LEG_COUNT, StewartGeometry
+from .streaming import StreamSettings
 
 ON_INFEASIBLE = ('reject', 'extend_time')
 TIMINGS = ('free', 'anchored')
@@ -51,6 +52,8 @@ DEFAULTS = {
     'retiming_tolerance': 0.0,
     'retiming_weight': 0.0,
     'retiming_free_ends': 0.0,
+    'stream.horizon': 5,
+    'stream.lead_time': 0.05,
 }
 
 DESCRIPTIONS = {
@@ -79,6 +82,9 @@ DESCRIPTIONS = {
     'retiming_weight': 'anchored: penalty on the squared shifts, added to the jerk integral',
     'retiming_free_ends': 'anchored: via points this close to the start or end keep free '
                           'times (room to accelerate into a moving reference), s',
+    'stream.horizon': '~/pose_stream: cycles by which the command lags the stream (>= 2)',
+    'stream.lead_time': '~/pose_stream: time from a pose to the takeover of its plan, s '
+                        '(at most stream.horizon - 1 instruction cycles)',
 }
 
 READ_ONLY = ('joint_names', 'servo_period')
@@ -120,6 +126,7 @@ class PlannerSettings:
     retiming_tolerance: float = 0.0
     retiming_weight: float = 0.0
     retiming_free_ends: float = 0.0
+    stream: StreamSettings | None = None
 
     @classmethod
     def from_parameters(cls, parameters: dict) -> 'PlannerSettings':
@@ -164,6 +171,20 @@ class PlannerSettings:
             if count != LEG_COUNT:
                 raise ProblemError(f'joint_names: a Stewart platform has {LEG_COUNT} legs, '
                                    f'got {count} names')
+        if isinstance(values['stream.horizon'], bool) or not isinstance(
+                values['stream.horizon'], int) or values['stream.horizon'] < 2:
+            raise ProblemError(f'stream.horizon: expected an integer >= 2, got '
+                               f'{values["stream.horizon"]!r}')
+        cycle = _non_negative('instruction_cycle', values['instruction_cycle'])
+        lead = _positive('stream.lead_time', values['stream.lead_time'])
+        stream = None
+        if cycle:
+            try:
+                stream = StreamSettings(cycle, values['stream.horizon'], lead,
+                                        _non_negative('retiming_tolerance',
+                                                      values['retiming_tolerance']))
+            except ValueError as error:
+                raise ProblemError(f'stream.{error}') from None
         weights = Weights(_positive('weights.time', values['weights.time']),
                           _positive('weights.jerk', values['weights.jerk']))
         return cls(names, str(values['frame_id']), servo_period, Mode.parse(values['mode']),
@@ -174,4 +195,5 @@ class PlannerSettings:
                    values['timing'],
                    _non_negative('retiming_tolerance', values['retiming_tolerance']),
                    _non_negative('retiming_weight', values['retiming_weight']),
-                   _non_negative('retiming_free_ends', values['retiming_free_ends']))
+                   _non_negative('retiming_free_ends', values['retiming_free_ends']),
+                   stream)

@@ -201,7 +201,7 @@ def plan_request(settings, waypoints, requested_time=None, start: MotionState = 
         result = replace(retry, message=f'extended T from {duration:g} s to {extended:g} s '
                                         f'(minimum feasible): {retry.message}',
                          min_feasible_time=minimum)
-    return _check_strokes(result, settings)
+    return check_strokes(result, settings)
 
 
 def _stretched(problem, settings, options, result):
@@ -235,7 +235,7 @@ def _minimum_time(problem, options):
                 options=options).execution_time
 
 
-def _check_strokes(result, settings):
+def check_strokes(result: Plan, settings) -> Plan:
     """Reject a feasible plan whose samples leave the platform's stroke range."""
     geometry = settings.platform
     if not result.feasible or geometry is None:

@@ -16,8 +16,8 @@
 """
 Receding-horizon planning of a pose stream (issue #8).
 
-A new via point arrives every instruction cycle: point k arrives at ``k * cycle`` and is
-due at ``k * cycle + delay``, with ``delay = horizon * cycle``. On every arrival a new plan
+A new via point arrives every instruction cycle: point k arrives at about ``k * cycle`` and
+is due ``delay = horizon * cycle`` after its arrival. On every arrival a new plan
 takes over ``lead`` seconds later from the state (position, velocity, acceleration) that
 the running plan commands then, so the command stays C2 across every switch. It runs
 through the points still due after the takeover, each anchored at its due time (within
@@ -25,9 +25,11 @@ through the points still due after the takeover, each anchored at its due time (
 acceleration there, estimated by second-order backward differences (at rest at the end
 of the stream). The command lags the stream by exactly ``delay``.
 
-A plan that cannot meet the limits is dropped and the running one continues; it reaches
-its own last point ``horizon - 1`` cycles after the next takeover, so up to
-``horizon - 2`` plans in a row may fail before the command would stop short (a stall).
+Every plan ends with a stop at rest appended (:func:`with_stop`), so a command whose
+stream ends or whose next plan never comes brakes smoothly instead of halting. A plan
+that cannot meet the limits is dropped and the running one continues; it reaches its
+newest point ``horizon - 1`` cycles after the next takeover, so up to ``horizon - 2``
+plans in a row may fail before the command brakes (a stall).
 """
 
 from dataclasses import dataclass, replace
@@ -35,7 +37,8 @@ import time
 
 import numpy as np
 
-from .planner import Plan, plan
+from .parts import join_plans
+from .planner import Plan, plan, PlanStatus
 from .problem import Anchoring, Boundary, Limits, Mode, Problem
 from .request import MotionState
 from .sampling import sample_times, Samples
@@ -43,6 +46,9 @@ from .sqp import SolverOptions
 
 #: Estimated end velocity and acceleration are capped at this share of their limits.
 END_STATE_CAP = 0.9
+#: Solver settings for one horizon: small problems, and a late answer is a useless one.
+STREAM_OPTIONS = SolverOptions(diagnose_infeasible=False, max_iterations=60,
+                               activation_rounds=3)
 
 
 @dataclass(frozen=True)
@@ -57,8 +63,9 @@ class StreamSettings:
     horizon : int
         H, the number of cycles by which the command lags the stream (>= 2).
     lead : float
-        Time from a point's arrival to the takeover of the plan that includes it, s; at
-        most the cycle, and more than the planning time.
+        Time from a point's arrival to the takeover of the plan that includes it, s; more
+        than the planning time, and at most ``horizon - 1`` cycles, so that the newest
+        point is still ahead at the takeover.
     retiming_tolerance : float
         Largest shift of a via point from its due time, s.
 
@@ -74,9 +81,9 @@ class StreamSettings:
             raise ValueError(f'cycle: must be a positive number of seconds, got {self.cycle!r}')
         if not (isinstance(self.horizon, int) and self.horizon >= 2):
             raise ValueError(f'horizon: must be an integer >= 2 cycles, got {self.horizon!r}')
-        if not (0 < self.lead <= self.cycle):
-            raise ValueError(f'lead: must be in (0, cycle = {self.cycle:g} s], '
-                             f'got {self.lead!r}')
+        if not (0 < self.lead <= self.delay - self.cycle + 1e-12):
+            raise ValueError(f'lead: must be in (0, (horizon - 1) cycles = '
+                             f'{self.delay - self.cycle:g} s], got {self.lead!r}')
 
     @property
     def delay(self) -> float:
@@ -100,17 +107,18 @@ def end_state(points, index, cycle, limits: Limits, final: bool):
                     END_STATE_CAP * limits.acceleration))
 
 
-def horizon_problem(points, index, takeover, start: MotionState, stream: StreamSettings,
-                    limits: Limits, servo_period=0.001, min_interval=0.001,
-                    final=False) -> Problem | None:
+def horizon_problem(points, arrivals, takeover, start: MotionState,
+                    stream: StreamSettings, limits: Limits, servo_period=0.001,
+                    min_interval=0.001, final=False) -> Problem | None:
     """
-    Build the anchored problem of the plan that takes over at ``takeover`` after point ``index``.
+    Build the anchored problem of the plan that takes over at ``takeover``.
 
-    ``points`` are the stream's points so far, shape (k, N), point j due at
-    ``j * cycle + delay``; ``takeover`` is on the same clock (s). None when no point is
-    due late enough after the takeover.
+    ``points`` are the stream's latest points, shape (k, N), and ``arrivals`` their arrival
+    times (s, the clock of ``takeover``); each is due ``delay`` after its arrival. The
+    newest point ends the plan. None when no point is due late enough after the takeover.
     """
-    due = np.arange(index + 1) * stream.cycle + stream.delay - takeover
+    index = points.shape[0] - 1
+    due = np.asarray(arrivals, dtype=float) + stream.delay - takeover
     ahead = np.flatnonzero(due >= 2 * min_interval + 1e-12)
     if ahead.size == 0:
         return None
@@ -141,7 +149,8 @@ class StreamRun:
     dropped : int
         Plans that were not feasible (the running plan continued).
     stalls : int
-        Times the command reached the end of a plan before the next took over.
+        Times the command passed a plan's newest point (and began its stop) before the
+        next plan took over.
     delay : float
         Nominal lag of the command behind the stream, s.
     lateness : ndarray
@@ -161,7 +170,7 @@ class StreamRun:
 
 
 def run_stream(points, stream: StreamSettings, limits: Limits, servo_period=0.001,
-               min_interval=0.001, options: SolverOptions = SolverOptions()) -> StreamRun:
+               min_interval=0.001, options: SolverOptions = STREAM_OPTIONS) -> StreamRun:
     """Plan a whole stream point by point as it would arrive, and execute the plans."""
     points = np.asarray(points, dtype=float)
     zeros = np.zeros(points.shape[1])
@@ -177,16 +186,17 @@ def run_stream(points, stream: StreamSettings, limits: Limits, servo_period=0.00
             start = MotionState.of_plan(running, takeover - start_time)
         else:
             start = MotionState(points[0], zeros, zeros)
-        problem = horizon_problem(points, index, takeover, start, stream, limits, servo_period,
-                                  min_interval, final=index == points.shape[0] - 1)
+        problem = horizon_problem(points[:index + 1], np.arange(index + 1) * stream.cycle,
+                                  takeover, start, stream, limits, servo_period, min_interval,
+                                  final=index == points.shape[0] - 1)
         if problem is None:
             continue
         started = time.perf_counter()
-        result = _plan_with_fallbacks(problem, options)
+        result = with_stop(plan_horizon(problem, options), options)
         solve_times.append(time.perf_counter() - started)
         if result.feasible:
             pieces.append((takeover, result))
-            lateness.append(takeover + result.execution_time
+            lateness.append(takeover + result.spline.times[result.virtual_knots[1] + 1]
                             - (index * stream.cycle + stream.delay))
         else:
             dropped += 1
@@ -196,7 +206,7 @@ def run_stream(points, stream: StreamSettings, limits: Limits, servo_period=0.00
                      stream.delay, np.array(lateness))
 
 
-def _plan_with_fallbacks(problem: Problem, options) -> Plan:
+def plan_horizon(problem: Problem, options: SolverOptions = STREAM_OPTIONS) -> Plan:
     """
     Plan anchored, with fallbacks for a stream the limits cannot follow on time.
 
@@ -221,6 +231,38 @@ def _plan_with_fallbacks(problem: Problem, options) -> Plan:
                                                end_acceleration=zeros)), options=options)
 
 
+def with_stop(result: Plan, options: SolverOptions = STREAM_OPTIONS) -> Plan:
+    """
+    Append a stop to a horizon plan that ends in motion, so that it ends at rest.
+
+    If no newer plan takes over, the command then brakes smoothly past the plan's last
+    point instead of halting in one servo period. The stop is the jerk-optimal plan of
+    about twice the braking time to the point that a linear deceleration would reach,
+    longer if that is infeasible. Returns an infeasible plan when no stop is found.
+    """
+    spline, problem = result.spline, result.problem
+    velocity, acceleration = spline.velocities[-1], spline.accelerations[-1]
+    if not result.feasible or not (np.any(velocity) or np.any(acceleration)):
+        return result
+    zeros = np.zeros(problem.joint_count)
+    limits = problem.limits
+    braking = np.max(2 * np.abs(velocity) / limits.acceleration + 2 * np.sqrt(
+        np.abs(velocity) / limits.jerk) + np.abs(acceleration) / limits.jerk)
+    period = problem.servo_period
+    for stretch in (1.0, 2.0, 4.0):
+        duration = max(np.ceil(braking * stretch / period), 3) * period
+        target = spline.positions[-1] + velocity * duration / 2
+        stop = plan(Problem(np.vstack([spline.positions[-1], target]), limits,
+                            execution_time=duration,
+                            boundary=Boundary(velocity, acceleration, zeros, zeros),
+                            min_interval=problem.min_interval, servo_period=period,
+                            joint_names=problem.joint_names), options=options)
+        if stop.feasible:
+            return join_plans(problem, [result, stop], time.perf_counter() - result.solve_time_s)
+    return replace(result, status=PlanStatus.INFEASIBLE,
+                   message=f'no stop at rest found after: {result.message}')
+
+
 def _executed(pieces, first_point, period):
     """Sample the command on the servo grid: each plan from its takeover to the next one."""
     end = pieces[-1][0] + pieces[-1][1].execution_time if pieces else period
@@ -230,8 +272,8 @@ def _executed(pieces, first_point, period):
     stalls = 0
     for number, (takeover, result) in enumerate(pieces):
         until = pieces[number + 1][0] if number + 1 < len(pieces) else np.inf
-        finish = takeover + result.execution_time
-        if finish < until - 1e-9:
+        newest = result.spline.times[result.virtual_knots[1] + 1]
+        if takeover + newest < until - 1e-9:
             stalls += number + 1 < len(pieces)
         window = (grid >= takeover - 1e-9) & (grid < until - 1e-9)
         local = np.clip(grid[window] - takeover, 0, result.execution_time)
