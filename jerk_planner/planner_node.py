@@ -44,6 +44,7 @@ from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
@@ -62,6 +63,8 @@ LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                      reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 MAX_PLANNING_ATTEMPTS = 4
+#: A first waypoint this close to the servo's reported position (m) is taken as its start.
+SERVO_STATE_SNAP = 1e-6
 ARRAY_KEYS = ('base_anchors', 'platform_anchors', 'home_position')
 RANGES = {'servo_period': (1e-4, 0.1), 'execution_time': (1e-3, 3600.0),
           'min_interval': (1e-5, 10.0), 'replan_lead_time': (1e-3, 10.0),
@@ -130,6 +133,10 @@ class PlannerNode(Node):
         self.create_subscription(PoseStamped, '~/pose_stream', self._on_stream_pose, 50)
         self._stream = None
         self.create_timer(0.01, self._check_stream_end)
+        self._servo_state = None
+        state_topic = self.get_parameter('state_topic').value
+        if state_topic:
+            self.create_subscription(JointState, state_topic, self._on_servo_state, 10)
         self.create_subscription(JointTrajectory, '~/joint_waypoints', self._on_joints, 10)
         self.create_service(Trigger, '~/replan', self._on_replan,
                             callback_group=ReentrantCallbackGroup())
@@ -199,6 +206,19 @@ class PlannerNode(Node):
             return
         self._submit(_Request(strokes, None, source, cycle=settings.instruction_cycle,
                               times=times[0] if times else None))
+
+    def _on_servo_state(self, message):
+        """Keep the servo's latest joint positions and velocities, in our joint order."""
+        names = list(message.name)
+        try:
+            order = [names.index(n) for n in self.settings.joint_names]
+            positions = np.asarray(message.position, dtype=float)[order]
+            velocities = (np.asarray(message.velocity, dtype=float)[order]
+                          if len(message.velocity) == len(names) else np.zeros(len(order)))
+        except (ValueError, IndexError):
+            return
+        if np.all(np.isfinite(positions)) and np.all(np.isfinite(velocities)):
+            self._servo_state = MotionState(positions, velocities, np.zeros(len(order)))
 
     def _on_stream_pose(self, message):
         """Add a pose to the stream and plan the horizon that ends at it."""
@@ -315,11 +335,11 @@ class PlannerNode(Node):
                 request.future.set_result(outcome)
 
     def _takeover(self, settings, lead):
-        """Start time of the new plan (ns) and the state the running plan commands then."""
+        """Start time of the new plan (ns) and the state it starts from (None: unknown)."""
         now = self.get_clock().now().nanoseconds
         running = self._running
         if running is None:
-            return now + int(lead * NANOSECONDS), None
+            return now + int(lead * NANOSECONDS), self._servo_state
         period = int(round(settings.servo_period * NANOSECONDS))
         steps = -(-(now + int(lead * NANOSECONDS) - running.stamp_ns) // period)
         stamp = running.stamp_ns + max(steps, 0) * period
@@ -337,6 +357,9 @@ class PlannerNode(Node):
         lead = settings.replan_lead_time
         for _ in range(MAX_PLANNING_ATTEMPTS):
             stamp, start = self._takeover(settings, lead)
+            if self._running is None and start is not None and np.allclose(
+                    request.waypoints[0], start.positions, rtol=0, atol=SERVO_STATE_SNAP):
+                start = None
             started = time.monotonic()
             result = plan_request(settings, request.waypoints, request.duration, start,
                                   cycle=request.cycle, times=request.times)

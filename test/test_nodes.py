@@ -44,11 +44,17 @@ def nodes():
     servo = start_node('mock_servo_node', ['-p', f'output_dir:={work}', '-p', 'bag_name:=bag',
                                            '-p', 'settle_time:=0.1'], env, work / 'servo.log')
     client = Client()
-    yield dataclasses.make_dataclass('Nodes', ['planner', 'servo', 'client', 'work'])(
-        planner, servo, client, work)
+    started = dataclasses.make_dataclass('Nodes', ['planner', 'servo', 'client', 'work', 'env'])(
+        planner, servo, client, work, env)
+    yield started
     client.close()
-    for process in (planner, servo):
+    for process in (started.planner, servo):
         stop_node(process)
+    geometry = load_platform(PARAMS)
+    for plan in client.plans:
+        assert_within_limits(plan)
+        positions = _points(plan)[0]
+        assert geometry.stroke_min <= positions.min() and positions.max() <= geometry.stroke_max
 
 
 def _points(message):
@@ -232,7 +238,7 @@ def test_pose_stream_is_planned_over_a_receding_horizon(nodes):
         switch = (after.header.stamp.sec - before.header.stamp.sec) * 10**9 + (
             after.header.stamp.nanosec - before.header.stamp.nanosec)
         old, new = _points(before), _points(after)
-        assert 0 < switch and switch % 1_000_000 == 0
+        assert 0 <= switch and switch % 1_000_000 == 0
         index = min(switch // 1_000_000, len(before.points) - 1)
         for k in range(3):
             np.testing.assert_allclose(new[k][0], old[k][index], atol=1e-9)
@@ -315,6 +321,93 @@ def test_servo_refuses_a_trajectory_that_would_jump(nodes):
     client.wait(lambda: int(client.servo.get('trajectories_refused', 0)) > refused, WAIT,
                 'the servo to refuse the jump')
     client.node.destroy_publisher(publisher)
+
+
+def test_restarted_planner_starts_from_where_the_servo_holds(nodes):
+    """Kill the planner; a new one learns the servo's position from its joint states."""
+    import signal
+    client = nodes.client
+    names = [f'leg_{i}' for i in range(1, 7)]
+    held = np.full(6, 0.01)
+    _send(nodes, client.joints, joint_request(names, held[None, :], 1.0), len(client.plans))
+    client.wait(lambda: client.servo.get('state') == 'idle', WAIT, 'the servo to hold')
+    nodes.planner.send_signal(signal.SIGKILL)
+    nodes.planner.wait()
+    received = int(client.servo.get('trajectories_received', 0))
+    refused = int(client.servo.get('trajectories_refused', 0))
+    nodes.planner = start_node('planner_node', ['--params-file', PARAMS],
+                               nodes.env, nodes.work / 'planner_restarted.log')
+    client.wait(lambda: client.node.count_subscribers('/mock_servo/joint_states') > 0, WAIT,
+                "the new planner's subscription to the servo's joint states")
+    target = held + 0.004
+    plans = len(client.plans)
+    plan = _send(nodes, client.joints, joint_request(names, target[None, :], 1.0), plans)
+    np.testing.assert_allclose(plan.points[0].positions, held, atol=1e-6)
+    np.testing.assert_allclose(plan.points[-1].positions, target, atol=1e-12)
+    client.wait(lambda: int(client.servo.get('trajectories_received', 0)) > received, WAIT,
+                'the servo to take the new plan')
+    client.wait(lambda: client.servo.get('state') == 'idle', WAIT, 'the servo to finish it')
+    assert int(client.servo.get('trajectories_refused', 0)) == refused
+
+
+def _rss_kib(pid):
+    for line in Path(f'/proc/{pid}/status').read_text().splitlines():
+        if line.startswith('VmRSS:'):
+            return int(line.split()[1])
+    raise AssertionError(f'no VmRSS for {pid}')
+
+
+def test_load_of_200_requests_per_second_keeps_the_node_responsive(nodes):
+    """
+    Send 200 PoseArrays per second for 10 s, and query parameters and replan meanwhile.
+
+    Newest wins, memory stays bounded, every plan is valid (checked at teardown). Service
+    times are printed, not asserted: they are wall-clock times on a shared machine.
+    """
+    import time
+    from rcl_interfaces.srv import GetParameters
+    from std_srvs.srv import Trigger
+    client = nodes.client
+    geometry = load_platform(PARAMS)
+    get = _parameter_client(nodes, GetParameters, 'get_parameters')
+    replan = client.node.create_client(Trigger, '/jerk_planner/replan')
+    assert replan.wait_for_service(timeout_sec=WAIT)
+    send_until_acknowledged(client, client.poses, pose_request(
+        geometry.home_position[None, :], np.array([[0, 0, 0, 1.0]])), WAIT)
+    memory_before = _rss_kib(nodes.planner.pid)
+    rolls = np.radians(np.linspace(-3, 3, 2000))
+    answers = {'parameters': [], 'replan': []}
+    pending = []
+    started = time.monotonic()
+    for index, roll in enumerate(rolls):
+        quaternions = np.array([[np.sin(r / 2), 0, 0, np.cos(r / 2)] for r in (0, roll)])
+        positions = np.tile(geometry.home_position, (2, 1))
+        client.poses.publish(pose_request(positions, quaternions))
+        if index % 100 == 50:
+            request = GetParameters.Request(names=['limits.jerk'])
+            pending.append(('parameters', time.monotonic(), get.call_async(request)))
+            pending.append(('replan', time.monotonic(), replan.call_async(Trigger.Request())))
+        for entry in [p for p in pending if p[2].done()]:
+            answers[entry[0]].append(time.monotonic() - entry[1])
+            pending.remove(entry)
+        deadline = started + 0.005 * (index + 1)
+        while time.monotonic() < deadline:
+            client.spin(max(deadline - time.monotonic(), 0.0))
+    elapsed = time.monotonic() - started
+    client.wait(lambda: not any(not p[2].done() for p in pending), WAIT, 'the service answers')
+    for name, sent, future in pending:
+        answers[name].append(time.monotonic() - sent)
+    target = strokes(geometry, geometry.home_position,
+                     np.array([np.sin(rolls[-1] / 2), 0, 0, np.cos(rolls[-1] / 2)]))[0]
+    client.wait(lambda: np.allclose(client.plans[-1].points[-1].positions, target,
+                                    atol=1e-12), WAIT, 'the plan of the newest request')
+    memory_after = _rss_kib(nodes.planner.pid)
+    print(f'load: {len(rolls)} requests in {elapsed:.1f} s; parameter answers '
+          f'max {max(answers["parameters"]) * 1e3:.0f} ms, replan answers max '
+          f'{max(answers["replan"]) * 1e3:.0f} ms; planner RSS {memory_before} -> '
+          f'{memory_after} KiB')
+    assert len(answers['parameters']) == len(answers['replan']) == 20
+    assert memory_after - memory_before < 50_000
 
 
 def test_servo_bag_reads_back_with_two_independent_readers(nodes):

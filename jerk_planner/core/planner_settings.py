@@ -34,6 +34,7 @@ TIMINGS = ('free', 'anchored')
 DEFAULTS = {
     'joint_names': ['leg_1', 'leg_2', 'leg_3', 'leg_4', 'leg_5', 'leg_6'],
     'frame_id': 'base_link',
+    'state_topic': '/mock_servo/joint_states',
     'servo_period': 0.001,
     'mode': 'fixed_time',
     'execution_time': 4.0,
@@ -59,6 +60,8 @@ DEFAULTS = {
 DESCRIPTIONS = {
     'joint_names': 'actuator (joint) names, in the order of the legs',
     'frame_id': 'frame of incoming poses and of published trajectories',
+    'state_topic': 'sensor_msgs/JointState of the servo; the first plan after a (re)start '
+                   "starts from it ('' to start from the first waypoint)",
     'servo_period': 'period of the published trajectory points, s',
     'mode': 'fixed_time, min_time or time_jerk',
     'execution_time': 'total time T for fixed_time, s (a JointTrajectory request may carry '
@@ -87,7 +90,7 @@ DESCRIPTIONS = {
                         '(at most stream.horizon - 1 instruction cycles)',
 }
 
-READ_ONLY = ('joint_names', 'servo_period')
+READ_ONLY = ('joint_names', 'servo_period', 'state_topic')
 
 
 def _positive(name, value):
