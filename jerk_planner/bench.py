@@ -31,6 +31,7 @@ import numpy as np
 from .core.planner import minimum_feasible_time, plan
 from .core.problem import Limits, Mode, Problem
 from .core.problem_file import load_problem
+from .core.sampling import sampled_peaks
 from .core.sqp import SolverOptions
 from .report import table
 from .resources import config_path
@@ -75,6 +76,136 @@ def solver_rows(repeats: int):
     return rows
 
 
+SCALE = (100, 300, 1000)
+#: Above this many via points the finite-difference baseline would take over a minute.
+BASELINE_MAX_POINTS = 30
+#: Above this many via points the default solver itself takes over a minute (K = 201: 60 s).
+OURS_MAX_POINTS = 100
+
+
+def scale_rows():
+    """Time the default solver on long random paths; where it is not run, say why."""
+    rows = []
+    for k in SCALE:
+        row = {'problem': f'random K={k}', 'via_points': k}
+        if k > OURS_MAX_POINTS:
+            row['note'] = 'not run: the default solver takes over a minute (K=201: 60 s)'
+        else:
+            elapsed, result = _median_time(lambda: plan(smooth_problem(k)), 1)
+            row.update(ours_s=elapsed, ours_objective=result.objective,
+                       ours_status=result.status.value,
+                       note='finite differences not run: over a minute')
+        rows.append(row)
+    return rows
+
+
+def _quality(samples, limits):
+    peaks = sampled_peaks(samples, limits)
+    jerk_integral = float(np.sum(np.trapezoid(samples.jerks**2, samples.times, axis=0)))
+    held = np.all(peaks.ratios <= 1 + 1e-6, axis=1)
+    ends = np.concatenate([samples.velocities[[0, -1]], samples.accelerations[[0, -1]]])
+    return {'jerk_integral': jerk_integral, 'peak_jerk_ratio': float(peaks.ratios[2].max()),
+            'starts_and_ends_at_rest': bool(np.all(np.abs(ends) <= 1e-9)),
+            'limits_held': {k: bool(h) for k, h in zip(('velocity', 'acceleration', 'jerk'),
+                                                       held)},
+            'duration_s': float(samples.times[-1])}
+
+
+def quality_rows():
+    """Integral of jerk^2, peak jerk and limits at the same T, every method on 1 ms."""
+    from .baselines import (cubic_spline_samples, proportional_times, ruckig_samples,
+                            toppra_samples, uniform_times)
+    problems = [('Case A', load_problem(config_path('gasparetto_6dof.yaml'))),
+                ('random K=10', smooth_problem(10)), ('random K=30', smooth_problem(30))]
+    rows = []
+    for name, problem in problems:
+        waypoints, limits = problem.waypoints, problem.limits
+        duration, period = float(problem.execution_time), problem.servo_period
+        methods = {
+            'jerk-optimal': lambda: plan(problem).samples,
+            'cubic, uniform knots': lambda: cubic_spline_samples(
+                uniform_times(waypoints, duration), waypoints, period),
+            'cubic, proportional knots': lambda: cubic_spline_samples(
+                proportional_times(waypoints, duration), waypoints, period),
+            'TOPP-RA, retimed': lambda: toppra_samples(waypoints, limits, duration, period),
+            'Ruckig, stop at each point': lambda: ruckig_samples(waypoints, limits, duration,
+                                                                 period)}
+        for method, make in methods.items():
+            rows.append({'problem': name, 'T_s': duration, 'method': method,
+                         **_quality(make(), limits)})
+    return rows
+
+
+def minimum_time_rows():
+    """Minimum T under v, a, j limits: ours against Ruckig (stops) and TOPP-RA (no jerk)."""
+    from .baselines import ruckig_minimum_time, toppra_minimum_time, toppra_samples
+    problems = [('Case A', load_problem(config_path('gasparetto_6dof.yaml'))),
+                ('random K=4', smooth_problem(4)), ('random K=10', smooth_problem(10))]
+    rows = []
+    for name, problem in problems:
+        ours = plan(dataclasses.replace(problem, mode=Mode.MIN_TIME, execution_time=None))
+        toppra_time = toppra_minimum_time(problem.waypoints, problem.limits)
+        toppra = _quality(toppra_samples(problem.waypoints, problem.limits, toppra_time,
+                                         problem.servo_period), problem.limits)
+        rows.append({'problem': name, 'ours_s': ours.execution_time,
+                     'ours_status': ours.status.value,
+                     'ruckig_s': ruckig_minimum_time(problem.waypoints, problem.limits),
+                     'toppra_s': toppra_time,
+                     'toppra_peak_jerk_ratio': toppra['peak_jerk_ratio']})
+    return rows
+
+
+def latency_rows(requests: int):
+    """Time a PoseArray published -> JointTrajectory received, another process, DDS."""
+    import os
+    import tempfile
+    from scipy.spatial.transform import Rotation
+    from .core.poses import load_platform
+    from .demo import Client, pose_request, send_until_acknowledged
+    from .launch import isolated_environment, start_node, stop_node
+    params = config_path('stewart_platform.yaml')
+    geometry = load_platform(params)
+    work = Path(tempfile.mkdtemp(prefix='jerk_planner_bench_'))
+    env = isolated_environment(work / 'ros_log', int(os.environ.get('ROS_DOMAIN_ID', '77')))
+    previous = {k: os.environ.get(k) for k in env}
+    os.environ.update(env)
+    planner = start_node('planner_node', ['--params-file', str(params)], env,
+                         work / 'planner.log')
+    client = Client()
+    rows = []
+    try:
+        home = pose_request(geometry.home_position[None, :], np.array([[0, 0, 0, 1.0]]))
+        send_until_acknowledged(client, client.poses, home, 30.0)
+        rng = np.random.default_rng(0)
+        for count in (4, 100):
+            latencies = []
+            for index in range(requests):
+                amplitude = np.radians(rng.uniform(1, 3)) * (-1) ** index
+                roll = amplitude * np.sin(np.linspace(0, np.pi / 2, count + 1)[1:])
+                quaternions = Rotation.from_euler('x', roll[:, None]).as_quat()
+                positions = np.tile(geometry.home_position, (count, 1))
+                plans, answers = len(client.plans), len(client.planner_messages)
+                started = time.perf_counter()
+                client.poses.publish(pose_request(positions, quaternions))
+                client.wait(lambda: len(client.plans) > plans, 60.0, 'a plan')
+                latencies.append(time.perf_counter() - started)
+                client.wait(lambda: len(client.planner_messages) > answers, 60.0,
+                            "the plan's diagnostics")
+            rows.append({'poses': count, 'requests': requests,
+                         'p50_ms': float(np.percentile(latencies, 50) * 1e3),
+                         'p99_ms': float(np.percentile(latencies, 99) * 1e3),
+                         'max_ms': float(np.max(latencies) * 1e3)})
+    finally:
+        client.close()
+        stop_node(planner)
+        for key, value in previous.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
+    return rows
+
+
 def message_rows(repeats: int):
     """Time a 10 s, 1 ms, 6-joint trajectory: numpy CDR against rclpy message objects."""
     from rclpy.serialization import serialize_message
@@ -106,6 +237,7 @@ def main(argv=None):
     parser = argparse.ArgumentParser(prog='jerk-planner-bench', description=__doc__)
     parser.add_argument('--repeats', type=int, default=7)
     parser.add_argument('--out', default='runs/bench.json')
+    parser.add_argument('--latency-requests', type=int, default=200)
     args = parser.parse_args(argv)
     rows = solver_rows(args.repeats)
     print('Solver speed: exact gradients vs finite differences (SLSQP, same model)')
@@ -115,14 +247,43 @@ def main(argv=None):
                   f"{r['finite_difference_s'] * 1e3:.1f}", f"{r['speedup']:.1f}x",
                   f"{r['ours_objective']:.6g}", f"{r['finite_difference_objective']:.6g}",
                   f"{r['ours_status']} / {r['finite_difference_status']}"] for r in rows]))
+    scale = scale_rows()
+    print('\nLong paths (default solver)')
+    print(table(['problem', 'ours [s]', 'objective', 'status', 'note'],
+                [[r['problem'], f"{r['ours_s']:.2f}" if 'ours_s' in r else '-',
+                  f"{r['ours_objective']:.6g}" if 'ours_s' in r else '-',
+                  r.get('ours_status', '-'), r['note']] for r in scale]))
+    quality = quality_rows()
+    print('\nQuality at the same execution time T (1 ms samples)')
+    print(table(['problem', 'T [s]', 'method', '∫ jerk²', 'peak jerk / limit',
+                 'limits held v / a / j', 'v, a = 0 at both ends'],
+                [[r['problem'], f"{r['T_s']:.3f}", r['method'], f"{r['jerk_integral']:.4g}",
+                  f"{r['peak_jerk_ratio']:.3g}",
+                  ' / '.join('yes' if h else 'NO' for h in r['limits_held'].values()),
+                  'yes' if r['starts_and_ends_at_rest'] else 'NO (a jumps)']
+                 for r in quality]))
+    minimum = minimum_time_rows()
+    print('\nMinimum execution time under the limits')
+    print(table(['problem', 'ours min_time [s]', 'Ruckig, stop at each [s]',
+                 'TOPP-RA, v and a only [s]', 'TOPP-RA peak jerk / limit'],
+                [[r['problem'], f"{r['ours_s']:.4g} ({r['ours_status']})",
+                  f"{r['ruckig_s']:.4g}", f"{r['toppra_s']:.4g}",
+                  f"{r['toppra_peak_jerk_ratio']:.3g}"] for r in minimum]))
     messages = message_rows(args.repeats)
     print('\nBuilding and serializing a trajectory message')
     print(table(['message', 'numpy CDR [ms]', 'rclpy objects + serialize [ms]', 'ratio'],
                 [[r['message'], f"{r['ours_s'] * 1e3:.1f}", f"{r['rclpy_s'] * 1e3:.1f}",
                   f"{r['speedup']:.0f}x"] for r in messages]))
+    latency = latency_rows(args.latency_requests)
+    print('\nNode latency: PoseArray published -> JointTrajectory received (DDS, localhost)')
+    print(table(['poses', 'requests', 'p50 [ms]', 'p99 [ms]', 'max [ms]'],
+                [[r['poses'], r['requests'], f"{r['p50_ms']:.1f}", f"{r['p99_ms']:.1f}",
+                  f"{r['max_ms']:.1f}"] for r in latency]))
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps({'solver': rows, 'messages': messages}, indent=2))
+    out.write_text(json.dumps({'solver': rows, 'scale': scale, 'quality': quality,
+                               'minimum_time': minimum, 'messages': messages,
+                               'latency': latency}, indent=2))
     print(f'\nwrote {out}')
     return 0
 

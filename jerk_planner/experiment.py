@@ -39,15 +39,14 @@ import json
 from pathlib import Path
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 from scipy.spatial.transform import Rotation
 
 from .bag_analysis import analyze_bag, comparison_text
+from .baselines import cubic_spline_samples
 from .core.planner_settings import PlannerSettings
 from .core.poses import load_platform, roll_trajectory, ros_parameters
 from .core.problem_file import read_yaml
 from .core.request import plan_request
-from .core.sampling import sample_times, Samples
 from .core.servo_model import ActuatorParameters, ServoModel
 from .core.stewart import check_reachable, forward_kinematics
 from .core.streaming import run_stream, StreamSettings
@@ -56,13 +55,6 @@ from .resources import config_path
 from .servo_log import open_servo_bag, write_limits, write_step, write_trajectory
 
 START_NS = 1_700_000_000 * 1_000_000_000
-
-
-def cubic_spline_samples(times, waypoints, period) -> Samples:
-    """Sample the paper's baseline, a clamped cubic spline through the instruction points."""
-    spline = CubicSpline(times, waypoints, bc_type='clamped')
-    grid = sample_times(float(times[-1]), period)
-    return Samples(grid, spline(grid), spline(grid, 1), spline(grid, 2), spline(grid, 3))
 
 
 def run_in_process(directory, names, samples, limits, actuator, period, message):

@@ -393,8 +393,9 @@ class PlannerNode(Node):
                                   settings.stream, settings.limits, settings.servo_period,
                                   settings.min_interval)
         if problem is None:
-            raise ProblemError('pose_stream: no pose is due after the takeover; raise '
-                               'stream.horizon')
+            newest = (window.arrivals_ns[-1] - stamp) / NANOSECONDS + settings.stream.delay
+            raise ProblemError(f'pose_stream: no pose is due after the takeover (the newest '
+                               f'is due {newest * 1e3:.1f} ms after it); raise stream.horizon')
         result = check_strokes(with_stop(plan_horizon(problem)), settings)
         if not result.feasible:
             return result, stamp, None

@@ -456,17 +456,19 @@ def test_killed_servo_leaves_a_bag_readable_to_its_last_flush(nodes, tmp_path, c
     servo = start_node('mock_servo_node', ['--params-file', str(config_path('mock_servo.yaml')),
                                            '-p', f'output_dir:={tmp_path}', '-p',
                                            'bag_name:=killed'], env, tmp_path / 'servo.log')
-    names = [f'leg_{i}' for i in range(1, 7)]
-    plans = len(nodes.client.plans)
-    nodes.client.wait(lambda: nodes.client.servo.get('bag', '').endswith('killed'), WAIT,
-                      'the second servo to report')
-    send_until_acknowledged(nodes.client, nodes.client.joints,
-                            joint_request(names, np.array([[0.0] * 6, [0.01] * 6]), 3.0), WAIT)
-    nodes.client.wait(lambda: len(nodes.client.plans) > plans, WAIT, 'a plan')
-    nodes.client.wait(lambda: nodes.client.servo.get('bag', '').endswith('killed') and int(
-        nodes.client.servo.get('samples_logged', 0)) > 1000, WAIT, 'a second of logging')
-    servo.send_signal(signal.SIGKILL)
-    servo.wait()
+    try:
+        names = [f'leg_{i}' for i in range(1, 7)]
+        plans = len(nodes.client.plans)
+        nodes.client.wait(lambda: nodes.client.servo.get('bag', '').endswith('killed'), WAIT,
+                          'the second servo to report')
+        request = joint_request(names, np.array([[0.0] * 6, [0.01] * 6]), 3.0)
+        send_until_acknowledged(nodes.client, nodes.client.joints, request, WAIT)
+        nodes.client.wait(lambda: len(nodes.client.plans) > plans, WAIT, 'a plan')
+        nodes.client.wait(lambda: nodes.client.servo.get('bag', '').endswith('killed') and int(
+            nodes.client.servo.get('samples_logged', 0)) > 1000, WAIT, 'a second of logging')
+    finally:
+        servo.send_signal(signal.SIGKILL)
+        servo.wait()
     bag = tmp_path / 'killed'
     assert not (bag / 'metadata.yaml').exists()
     analysis = analyze_bag(bag)
