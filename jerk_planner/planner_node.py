@@ -44,6 +44,7 @@ from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
@@ -136,7 +137,8 @@ class PlannerNode(Node):
         self._servo_state = None
         state_topic = self.get_parameter('state_topic').value
         if state_topic:
-            self.create_subscription(JointState, state_topic, self._on_servo_state, 10)
+            self.create_subscription(JointState, state_topic, self._on_servo_state, 1,
+                                     raw=True)
         self.create_subscription(JointTrajectory, '~/joint_waypoints', self._on_joints, 10)
         self.create_service(Trigger, '~/replan', self._on_replan,
                             callback_group=ReentrantCallbackGroup())
@@ -207,8 +209,16 @@ class PlannerNode(Node):
         self._submit(_Request(strokes, None, source, cycle=settings.instruction_cycle,
                               times=times[0] if times else None))
 
-    def _on_servo_state(self, message):
-        """Keep the servo's latest joint positions and velocities, in our joint order."""
+    def _on_servo_state(self, data):
+        """
+        Keep the servo's latest joint positions and velocities, in our joint order.
+
+        Only needed until the first plan runs, and the servo publishes at 1 kHz, so the
+        message stays serialized unless it is needed.
+        """
+        if self._running is not None:
+            return
+        message = deserialize_message(data, JointState)
         names = list(message.name)
         try:
             order = [names.index(n) for n in self.settings.joint_names]

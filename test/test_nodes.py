@@ -188,6 +188,14 @@ def test_anchored_timing_keeps_via_points_on_their_nominal_times(nodes):
         _set_parameters(nodes, timing='free')
 
 
+def _wait_until_executed(nodes, plan):
+    """Wait on the ROS clock until ``plan`` has ended (the servo's status may be stale)."""
+    end = (plan.header.stamp.sec * 10**9 + plan.header.stamp.nanosec
+           + _points(plan)[3][-1] + 50_000_000)
+    clock = nodes.client.node.get_clock()
+    nodes.client.wait(lambda: clock.now().nanoseconds > end, WAIT, 'the plan to end')
+
+
 def test_pose_stream_is_planned_over_a_receding_horizon(nodes):
     """
     Stream one PoseStamped every 20 ms: C2 across every switch, limits, a stop at rest.
@@ -200,7 +208,7 @@ def test_pose_stream_is_planned_over_a_receding_horizon(nodes):
     from geometry_msgs.msg import PoseStamped
     from scipy.spatial.transform import Rotation
     client = nodes.client
-    client.wait(lambda: client.servo.get('state') == 'idle', WAIT, 'the servo to hold')
+    _wait_until_executed(nodes, client.plans[-1])
     publisher = client.node.create_publisher(PoseStamped, '/jerk_planner/pose_stream', 50)
     client.wait(lambda: publisher.get_subscription_count() > 0, WAIT, 'the planner')
     geometry = load_platform(PARAMS)
@@ -208,8 +216,7 @@ def test_pose_stream_is_planned_over_a_receding_horizon(nodes):
     if not np.allclose(client.plans[-1].points[-1].positions,
                        strokes(geometry, geometry.home_position, identity)[0], atol=1e-9):
         home = pose_request(geometry.home_position[None, :], identity[None, :])
-        _send(nodes, client.poses, home, len(client.plans))
-        client.wait(lambda: client.servo.get('state') == 'idle', WAIT, 'the servo at home')
+        _wait_until_executed(nodes, _send(nodes, client.poses, home, len(client.plans)))
     s = np.linspace(0, 1, 40)
     roll = np.radians(2.0) * (10 * s**3 - 15 * s**4 + 6 * s**5)
     quaternions = Rotation.from_euler('x', roll[:, None]).as_quat()

@@ -131,10 +131,16 @@ class Plan:
 
     @property
     def max_retiming(self) -> float | None:
-        """Largest |t_k - nominal_k| over the via points in s, where they have nominal times."""
+        """
+        Largest |t_k - nominal_k| over the via points in s, where they have nominal times.
+
+        Knots after the last via point (a stop appended by the streaming planner) have
+        none.
+        """
         if self.problem.anchoring is None:
             return None
-        return float(np.max(np.abs(self.real_knot_times - self.problem.anchoring.nominal_times)))
+        nominal = self.problem.anchoring.nominal_times
+        return float(np.max(np.abs(self.real_knot_times[:nominal.size] - nominal)))
 
     @property
     def virtual_points(self) -> np.ndarray:

@@ -215,20 +215,19 @@ def plan_horizon(problem: Problem, options: SolverOptions = STREAM_OPTIONS) -> P
     which is later than due (the command falls behind and catches up later); failing that
     too, also end at rest there.
     """
-    result = plan(problem, options=options)
-    if result.feasible:
-        return result
+    anchored = plan(problem, options=options)
+    if anchored.feasible:
+        return anchored
     free = replace(problem, anchoring=replace(problem.anchoring, tolerance=np.inf))
     result = plan(free, options=options)
-    if result.feasible:
-        return result
-    late = replace(free, mode=Mode.MIN_TIME, execution_time=None, anchoring=None)
-    result = plan(late, options=options)
-    if result.feasible or problem.boundary.is_at_rest:
-        return result
-    zeros = np.zeros(problem.joint_count)
-    return plan(replace(late, boundary=replace(late.boundary, end_velocity=zeros,
-                                               end_acceleration=zeros)), options=options)
+    if not result.feasible:
+        late = replace(free, mode=Mode.MIN_TIME, execution_time=None, anchoring=None)
+        result = plan(late, options=options)
+        if not (result.feasible or problem.boundary.is_at_rest):
+            zeros = np.zeros(problem.joint_count)
+            result = plan(replace(late, boundary=replace(
+                late.boundary, end_velocity=zeros, end_acceleration=zeros)), options=options)
+    return replace(result, message=f'{result.message} (anchored: {anchored.message})')
 
 
 def with_stop(result: Plan, options: SolverOptions = STREAM_OPTIONS) -> Plan:
