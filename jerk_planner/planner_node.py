@@ -263,7 +263,7 @@ class PlannerNode(Node):
             stream.points.append(stroke)
             stream.arrivals_ns.append(stamp)
             stream.last_received_ns = now
-            keep = settings.stream.horizon + 3
+            keep = settings.stream.window
             del stream.points[:-keep], stream.arrivals_ns[:-keep]
             window = _StreamWindow(np.array(stream.arrivals_ns))
             points = np.array(stream.points)

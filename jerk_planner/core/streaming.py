@@ -89,6 +89,11 @@ class StreamSettings:
     def delay(self) -> float:
         return self.horizon * self.cycle
 
+    @property
+    def window(self) -> int:
+        """Points a horizon plan can need: the horizon, plus two for the end velocity."""
+        return self.horizon + 3
+
 
 def end_state(points, index, cycle, limits: Limits, final: bool):
     """Velocity and acceleration of the stream at point ``index`` (backward differences)."""
@@ -186,8 +191,10 @@ def run_stream(points, stream: StreamSettings, limits: Limits, servo_period=0.00
             start = MotionState.of_plan(running, takeover - start_time)
         else:
             start = MotionState(points[0], zeros, zeros)
-        problem = horizon_problem(points[:index + 1], np.arange(index + 1) * stream.cycle,
-                                  takeover, start, stream, limits, servo_period, min_interval,
+        first = max(index + 1 - stream.window, 0)
+        problem = horizon_problem(points[first:index + 1],
+                                  np.arange(first, index + 1) * stream.cycle, takeover, start,
+                                  stream, limits, servo_period, min_interval,
                                   final=index == points.shape[0] - 1)
         if problem is None:
             continue
@@ -196,7 +203,7 @@ def run_stream(points, stream: StreamSettings, limits: Limits, servo_period=0.00
         solve_times.append(time.perf_counter() - started)
         if result.feasible:
             pieces.append((takeover, result))
-            lateness.append(takeover + result.spline.times[result.virtual_knots[1] + 1]
+            lateness.append(takeover + _newest_time(result)
                             - (index * stream.cycle + stream.delay))
         else:
             dropped += 1
@@ -262,6 +269,11 @@ def with_stop(result: Plan, options: SolverOptions = STREAM_OPTIONS) -> Plan:
                    message=f'no stop at rest found after: {result.message}')
 
 
+def _newest_time(result: Plan) -> float:
+    """Time of a horizon plan's newest point: the knot after its second virtual one, s."""
+    return float(result.spline.times[result.virtual_knots[1] + 1])
+
+
 def _executed(pieces, first_point, period):
     """Sample the command on the servo grid: each plan from its takeover to the next one."""
     end = pieces[-1][0] + pieces[-1][1].execution_time if pieces else period
@@ -271,8 +283,7 @@ def _executed(pieces, first_point, period):
     stalls = 0
     for number, (takeover, result) in enumerate(pieces):
         until = pieces[number + 1][0] if number + 1 < len(pieces) else np.inf
-        newest = result.spline.times[result.virtual_knots[1] + 1]
-        if takeover + newest < until - 1e-9:
+        if takeover + _newest_time(result) < until - 1e-9:
             stalls += number + 1 < len(pieces)
         window = (grid >= takeover - 1e-9) & (grid < until - 1e-9)
         local = np.clip(grid[window] - takeover, 0, result.execution_time)
