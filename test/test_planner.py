@@ -155,3 +155,26 @@ def test_an_exhausted_iteration_budget_never_yields_an_unverified_plan(case_a, i
         assert_within_limits_on_samples(result)
     else:
         assert result.message
+
+
+def test_a_solver_deadline_returns_the_verified_iterate_or_says_it_stopped():
+    """Past its deadline SLSQP stops at its iterate, which is verified like any other (#7)."""
+    from jerk_planner.core.planner import proportional_intervals
+    from jerk_planner.core.problem import Limits, Problem
+    from jerk_planner.core.sqp import SolverOptions
+    waypoints = np.cumsum(np.random.default_rng(5).uniform(-0.05, 0.05, (8, 6)), axis=0)
+    limits = Limits(np.full(6, 0.385), np.full(6, 3.0), np.full(6, 40.0))
+    for duration, feasible_start in ((2.6, False), (3.0, True)):
+        problem = Problem(waypoints, limits, execution_time=duration)
+        start = evaluate(problem, proportional_intervals(problem, duration))
+        assert start.feasible is feasible_start
+        unlimited = plan(problem)
+        stopped = plan(problem, options=SolverOptions().within(0.0))
+        assert unlimited.feasible and 'deadline' not in unlimited.message
+        if feasible_start:
+            assert stopped.feasible
+            assert stopped.objective >= unlimited.objective * (1 - 1e-9)
+            assert_within_limits_on_samples(stopped)
+        else:
+            assert not stopped.feasible
+            assert stopped.message.endswith('(the solver stopped at its deadline)')

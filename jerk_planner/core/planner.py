@@ -30,7 +30,7 @@ feasible T. Every returned plan is checked on dense samples at the servo period.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import enum
 import logging
 import time
@@ -714,9 +714,18 @@ def plan(problem: Problem, initial_intervals=None,
     -------
     Plan
         With status ``OK``, ``INFEASIBLE`` or ``NOT_CONVERGED``; never raises for a
-        well-formed problem.
+        well-formed problem. Past the options' deadline, the best iterate so far, verified;
+        if it is not feasible, the message says that the deadline stopped the solver.
 
     """
+    result = _plan(problem, initial_intervals, options)
+    if options.out_of_time and not result.feasible:
+        return replace(result,
+                       message=f'{result.message} (the solver stopped at its deadline)')
+    return result
+
+
+def _plan(problem: Problem, initial_intervals, options: SolverOptions) -> Plan:
     started = time.perf_counter()
     model = IntervalModel(problem)
     if problem.mode is Mode.FIXED_TIME:

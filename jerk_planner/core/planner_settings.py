@@ -55,6 +55,7 @@ DEFAULTS = {
     'retiming_free_ends': 0.0,
     'stream.horizon': 5,
     'stream.lead_time': 0.05,
+    'solver_time_budget': 0.0,
 }
 
 DESCRIPTIONS = {
@@ -88,6 +89,8 @@ DESCRIPTIONS = {
     'stream.horizon': '~/pose_stream: cycles by which the command lags the stream (>= 2)',
     'stream.lead_time': '~/pose_stream: time from a pose to the takeover of its plan, s '
                         '(at most stream.horizon - 1 instruction cycles)',
+    'solver_time_budget': 'wall time one request may spend solving, s (0: no limit); past '
+                          'it the best iterate is verified and published only if feasible',
 }
 
 READ_ONLY = ('joint_names', 'servo_period', 'state_topic')
@@ -130,6 +133,7 @@ class PlannerSettings:
     retiming_weight: float = 0.0
     retiming_free_ends: float = 0.0
     stream: StreamSettings | None = None
+    solver_time_budget: float = 0.0
 
     @classmethod
     def from_parameters(cls, parameters: dict) -> 'PlannerSettings':
@@ -199,4 +203,4 @@ class PlannerSettings:
                    _non_negative('retiming_tolerance', values['retiming_tolerance']),
                    _non_negative('retiming_weight', values['retiming_weight']),
                    _non_negative('retiming_free_ends', values['retiming_free_ends']),
-                   stream)
+                   stream, _non_negative('solver_time_budget', values['solver_time_budget']))

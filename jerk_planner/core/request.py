@@ -120,7 +120,7 @@ def plan_request(settings, waypoints, requested_time=None, start: MotionState = 
         the start velocity and acceleration, so the command stays C2 across the switch
         (dropped as a via point when the first waypoint already is that position).
     options : SolverOptions
-        Solver settings.
+        Solver settings; ``settings.solver_time_budget`` (when > 0) sets their deadline.
     cycle : float, optional
         Nominal time between consecutive waypoints, s; then T is (m - 1) cycles and a
         plan in parts keeps every junction at its nominal time.
@@ -140,6 +140,8 @@ def plan_request(settings, waypoints, requested_time=None, start: MotionState = 
         feasible T, and the message says so.
 
     """
+    if settings.solver_time_budget:
+        options = options.within(settings.solver_time_budget)
     waypoints = check_waypoints(waypoints, settings.max_waypoints)
     zeros = np.zeros(waypoints.shape[1])
     boundary = Boundary(zeros, zeros, zeros, zeros)
@@ -195,7 +197,7 @@ def plan_request(settings, waypoints, requested_time=None, start: MotionState = 
         extended = _round_up(minimum, settings.servo_period)
         while True:
             retry = plan(replace(problem, execution_time=extended), options=options)
-            if retry.feasible or extended > 4 * minimum:
+            if retry.feasible or extended > 4 * minimum or options.out_of_time:
                 break
             extended = _round_up(extended * 1.01, settings.servo_period)
         result = replace(retry, message=f'extended T from {duration:g} s to {extended:g} s '

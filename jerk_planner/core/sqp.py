@@ -20,7 +20,8 @@ caches the spline per iterate and adapts callables to ``scipy.optimize.minimize`
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+import time
 
 import numpy as np
 from scipy.optimize import Bounds, minimize
@@ -77,6 +78,10 @@ class SolverOptions:
     diagnose_infeasible : bool
         For an infeasible fixed-time request, also find the least achievable peak ratio and
         the minimum feasible T (two more solves).
+    deadline : float or None
+        A ``time.perf_counter()`` reading after which every SLSQP run stops at its latest
+        iterate (and a run that starts later returns its start at once); the planner then
+        verifies that iterate like any other, so a late answer is never an unverified one.
 
     """
 
@@ -85,6 +90,18 @@ class SolverOptions:
     finite_differences: bool = False
     activation_rounds: int = 8
     diagnose_infeasible: bool = True
+    deadline: float | None = None
+
+    def within(self, seconds: float) -> SolverOptions:
+        """Return these options with a deadline ``seconds`` from now (or the earlier one)."""
+        deadline = time.perf_counter() + seconds
+        if self.deadline is not None:
+            deadline = min(deadline, self.deadline)
+        return replace(self, deadline=deadline)
+
+    @property
+    def out_of_time(self) -> bool:
+        return self.deadline is not None and time.perf_counter() > self.deadline
 
 
 @dataclass(frozen=True)
@@ -102,8 +119,17 @@ def minimize_sqp(objective, x0, lower_bounds, inequality=None, equality=None,
     """
     Minimise ``objective(x) -> (value, gradient)`` subject to rows >= 0 and == 0.
 
-    ``inequality`` and ``equality`` are pairs (values(x), jacobian(x)).
+    ``inequality`` and ``equality`` are pairs (values(x), jacobian(x)). Past the options'
+    deadline, returns the latest point the objective was evaluated at, not converged.
     """
+    latest = [np.asarray(x0, dtype=float)]
+
+    def timed(x):
+        if options.out_of_time:
+            raise _OutOfTime
+        latest[0] = np.array(x)
+        return objective(x)
+
     constraints = []
     for kind, pair in (('ineq', inequality), ('eq', equality)):
         if pair is not None:
@@ -112,11 +138,19 @@ def minimize_sqp(objective, x0, lower_bounds, inequality=None, equality=None,
                 constraint['jac'] = pair[1]
             constraints.append(constraint)
     if options.finite_differences:
-        function, jac = (lambda x: objective(x)[0]), None
+        function, jac = (lambda x: timed(x)[0]), None
     else:
-        function, jac = objective, True
-    result = minimize(function, np.asarray(x0, dtype=float), jac=jac, method='SLSQP',
-                      bounds=Bounds(lower_bounds, np.inf), constraints=constraints,
-                      options={'maxiter': options.max_iterations, 'ftol': options.tolerance})
+        function, jac = timed, True
+    try:
+        result = minimize(function, np.asarray(x0, dtype=float), jac=jac, method='SLSQP',
+                          bounds=Bounds(lower_bounds, np.inf), constraints=constraints,
+                          options={'maxiter': options.max_iterations,
+                                   'ftol': options.tolerance})
+    except _OutOfTime:
+        return SqpResult(latest[0], False, 0, 'stopped at the deadline')
     return SqpResult(np.asarray(result.x), bool(result.success), int(result.nit),
                      str(result.message))
+
+
+class _OutOfTime(Exception):
+    """Raised inside an SLSQP run past the options' deadline, to stop it."""
