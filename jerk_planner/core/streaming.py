@@ -33,12 +33,13 @@ plans in a row may fail before the command brakes (a stall).
 """
 
 from dataclasses import dataclass, replace
+import itertools
 import time
 
 import numpy as np
 
 from .parts import join_plans
-from .planner import Plan, plan, PlanStatus
+from .planner import anchored_intervals, evaluate, Plan, plan, PlanStatus
 from .problem import Anchoring, Boundary, Limits, Mode, Problem
 from .request import MotionState
 from .sampling import sample_times, Samples
@@ -49,6 +50,13 @@ END_STATE_CAP = 0.9
 #: Solver settings for one horizon: small problems, and a late answer is a useless one.
 STREAM_OPTIONS = SolverOptions(diagnose_infeasible=False, max_iterations=60,
                                activation_rounds=3)
+#: A horizon exceeding a limit by more than this factor at its due times is not solved
+#: anchored (moving the knots gained at most 1.4 x in the measured cases) but stretched at once.
+HOPELESS_RATIO = 2.0
+#: Durations tried for a stop, in multiples of the estimated braking time.
+STOP_STRETCHES = (1.0, 1.5, 2.0, 3.0, 4.0)
+#: Shares of a stop's duration between its start, its two virtual knots and its end.
+STOP_SHARES = np.full(3, 1 / 3)
 
 
 @dataclass(frozen=True)
@@ -218,23 +226,30 @@ def plan_horizon(problem: Problem, options: SolverOptions = STREAM_OPTIONS) -> P
     Plan anchored, with fallbacks for a stream the limits cannot follow on time.
 
     Failing anchored, let the buffered points move in time (only the newest stays due at
-    T); failing that, reach the newest point as early as the limits allow,
-    which is later than due (the command falls behind and catches up later); failing that
-    too, also end at rest there.
+    T); failing that, reach the newest point as early as the limits allow, which is later
+    than due (the command falls behind and catches up later); failing that too, also end
+    at rest there. When the spline at the due times exceeds a limit by more than
+    :data:`HOPELESS_RATIO`, moving the knots cannot help, so the anchored solve is skipped.
     """
-    anchored = plan(problem, options=options)
-    if anchored.feasible:
-        return anchored
-    free = replace(problem, anchoring=replace(problem.anchoring, tolerance=np.inf))
-    result = plan(free, options=options)
-    if not result.feasible:
-        late = replace(free, mode=Mode.MIN_TIME, execution_time=None, anchoring=None)
-        result = plan(late, options=options)
-        if not (result.feasible or problem.boundary.is_at_rest):
-            zeros = np.zeros(problem.joint_count)
-            result = plan(replace(late, boundary=replace(
-                late.boundary, end_velocity=zeros, end_acceleration=zeros)), options=options)
-    return replace(result, message=f'{result.message} (anchored: {anchored.message})')
+    ratio = float(evaluate(problem, anchored_intervals(problem)).peaks.ratios.max())
+    if ratio > HOPELESS_RATIO:
+        reason = f'at the due times a limit is exceeded {ratio:.3g} x'
+    else:
+        anchored = plan(problem, options=options)
+        if anchored.feasible:
+            return anchored
+        reason = anchored.message
+    free = plan(replace(problem, anchoring=replace(problem.anchoring, tolerance=np.inf)),
+                options=options)
+    if free.feasible:
+        return replace(free, message=f'{free.message} (anchored: {reason})')
+    late = replace(problem, mode=Mode.MIN_TIME, execution_time=None, anchoring=None)
+    result = plan(late, options=options)
+    if not (result.feasible or problem.boundary.is_at_rest):
+        zeros = np.zeros(problem.joint_count)
+        result = plan(replace(late, boundary=replace(
+            late.boundary, end_velocity=zeros, end_acceleration=zeros)), options=options)
+    return replace(result, message=f'{result.message} (anchored: {reason})')
 
 
 def with_stop(result: Plan, options: SolverOptions = STREAM_OPTIONS) -> Plan:
@@ -242,31 +257,44 @@ def with_stop(result: Plan, options: SolverOptions = STREAM_OPTIONS) -> Plan:
     Append a stop to a horizon plan that ends in motion, so that it ends at rest.
 
     If no newer plan takes over, the command then brakes smoothly past the plan's last
-    point instead of halting in one servo period. The stop is the jerk-optimal plan of
-    about twice the braking time to the point that a linear deceleration would reach,
-    longer if that is infeasible. Returns an infeasible plan when no stop is found.
+    point instead of halting in one servo period. The stop goes to the point that a linear
+    deceleration would reach, in about twice the braking time (longer if the limits need
+    it): first as the spline at fixed :data:`STOP_SHARES` of that time, evaluated without
+    optimising (a fraction of a millisecond, and only a fallback motion), then, if no
+    duration works that way, as the jerk-optimal plan. Returns an infeasible plan when no
+    stop is found.
     """
     spline, problem = result.spline, result.problem
     velocity, acceleration = spline.velocities[-1], spline.accelerations[-1]
     if not result.feasible or not (np.any(velocity) or np.any(acceleration)):
         return result
-    zeros = np.zeros(problem.joint_count)
     limits = problem.limits
     braking = np.max(2 * np.abs(velocity) / limits.acceleration + 2 * np.sqrt(
         np.abs(velocity) / limits.jerk) + np.abs(acceleration) / limits.jerk)
     period = problem.servo_period
-    for stretch in (1.0, 2.0, 4.0):
-        duration = max(np.ceil(braking * stretch / period), 3) * period
-        target = spline.positions[-1] + velocity * duration / 2
-        stop = plan(Problem(np.vstack([spline.positions[-1], target]), limits,
-                            execution_time=duration,
-                            boundary=Boundary(velocity, acceleration, zeros, zeros),
-                            min_interval=problem.min_interval, servo_period=period,
-                            joint_names=problem.joint_names), options=options)
+    stops = [_stop_problem(result, max(np.ceil(braking * stretch / period), 3) * period)
+             for stretch in STOP_STRETCHES]
+    candidates = itertools.chain(
+        (evaluate(stop, stop.execution_time * STOP_SHARES) for stop in stops),
+        (plan(stop, options=options) for stop in stops[::2]))
+    for stop in candidates:
         if stop.feasible:
             return join_plans(problem, [result, stop], time.perf_counter() - result.solve_time_s)
     return replace(result, status=PlanStatus.INFEASIBLE,
                    message=f'no stop at rest found after: {result.message}')
+
+
+def _stop_problem(result: Plan, duration: float) -> Problem:
+    """From the end state of ``result`` to rest in ``duration`` s, at the linear-braking point."""
+    spline, problem = result.spline, result.problem
+    velocity, acceleration = spline.velocities[-1], spline.accelerations[-1]
+    zeros = np.zeros(problem.joint_count)
+    target = spline.positions[-1] + velocity * duration / 2
+    return Problem(np.vstack([spline.positions[-1], target]), problem.limits,
+                   execution_time=duration,
+                   boundary=Boundary(velocity, acceleration, zeros, zeros),
+                   min_interval=problem.min_interval, servo_period=problem.servo_period,
+                   joint_names=problem.joint_names)
 
 
 def _newest_time(result: Plan) -> float:
