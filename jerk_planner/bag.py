@@ -82,13 +82,19 @@ class BagWriter:
         self._last_ns = None
         self._closed = False
 
-    def add_topic(self, topic: str, typename: str, qos: dict = RELIABLE_VOLATILE):
-        """Register a topic of a ROS 2 type such as ``sensor_msgs/msg/JointState``."""
+    def add_topic(self, topic: str, typename: str, qos: dict = RELIABLE_VOLATILE,
+                  profiles: list | None = None):
+        """
+        Register a topic of a ROS 2 type such as ``sensor_msgs/msg/JointState``.
+
+        ``profiles`` (rosbag2 offered QoS profiles, as another bag recorded them) replace
+        the ones made from ``qos``.
+        """
         if typename not in self._schemas:
             definition, _ = TYPESTORE.generate_msgdef(typename, ros_version=2)
             self._schemas[typename] = self._writer.register_schema(
                 typename, 'ros2msg', definition.encode())
-        profiles = offered_qos(qos)
+        profiles = profiles if profiles is not None else offered_qos(qos)
         channel = self._writer.register_channel(
             topic, 'cdr', self._schemas[typename],
             {'offered_qos_profiles': yaml.safe_dump(profiles, sort_keys=False)})
@@ -194,43 +200,82 @@ def mcap_file(path) -> Path:
 PROGRESS_BYTES = 16 * 1024 * 1024
 
 
-def read_messages(path, topics=None) -> BagContents:
+def _records(file, on_schema, on_channel, on_message) -> bool:
     """
-    Decode a bag's messages with mcap_ros2, record by record.
+    Stream a MCAP file's records front to back; return whether it ended early.
 
-    Reading goes front to back, so a file without a footer (its writer was killed) is
-    read up to its last complete chunk and flagged ``truncated``. Large files report
-    their progress on stderr every 10 %.
+    A file without a footer (its writer was killed) is read up to its last complete
+    chunk. Large files report their progress on stderr every 10 %.
     """
-    file = mcap_file(path)
     size = file.stat().st_size
     reported = 0
-    factory = DecoderFactory()
-    schemas, channels, decoders = {}, {}, {}
-    found, types = {}, {}
-    truncated = False
+    channels = 0
+    messages = 0
     with file.open('rb') as stream:
         try:
             for record in StreamReader(stream, skip_magic=False).records:
                 if isinstance(record, Schema):
-                    schemas[record.id] = record
+                    on_schema(record)
                 elif isinstance(record, Channel):
-                    channels[record.id] = record
+                    channels += 1
+                    on_channel(record)
                 elif isinstance(record, Message):
                     if size > PROGRESS_BYTES and stream.tell() * 10 // size > reported:
                         reported = stream.tell() * 10 // size
                         print(f'{file.name}: {reported * 10} %', file=sys.stderr)
-                    channel = channels[record.channel_id]
-                    if topics is not None and channel.topic not in topics:
-                        continue
-                    if channel.id not in decoders:
-                        schema = schemas[channel.schema_id]
-                        decoders[channel.id] = factory.decoder_for('cdr', schema)
-                        types[channel.topic] = schema.name
-                    found.setdefault(channel.topic, []).append(
-                        (record.log_time, decoders[channel.id](record.data)))
+                    messages += 1
+                    on_message(record)
         except (McapError, EOFError, ValueError, struct.error) as error:
-            truncated = True
-            if not found and not channels:
+            if not messages and not channels:
                 raise BagError(f'{file}: not a readable MCAP file ({error})') from None
+            return True
+    return False
+
+
+def read_messages(path, topics=None) -> BagContents:
+    """Decode a bag's messages with mcap_ros2, record by record (see :func:`_records`)."""
+    file = mcap_file(path)
+    factory = DecoderFactory()
+    schemas, channels, decoders = {}, {}, {}
+    found, types = {}, {}
+
+    def on_message(record):
+        channel = channels[record.channel_id]
+        if topics is not None and channel.topic not in topics:
+            return
+        if channel.id not in decoders:
+            schema = schemas[channel.schema_id]
+            decoders[channel.id] = factory.decoder_for('cdr', schema)
+            types[channel.topic] = schema.name
+        found.setdefault(channel.topic, []).append(
+            (record.log_time, decoders[channel.id](record.data)))
+
+    truncated = _records(file, lambda r: schemas.__setitem__(r.id, r),
+                         lambda r: channels.__setitem__(r.id, r), on_message)
     return BagContents(file, found, types, truncated)
+
+
+def recover_bag(path, out_dir) -> Path:
+    """
+    Copy what is readable of a bag whose writer was killed into a finalised bag.
+
+    Like ``ros2 bag reindex``, but also rewrites the MCAP file, so that readers that need
+    ``metadata.yaml`` and the MCAP summary (rosbags, ``ros2 bag info``) read it. Messages
+    are copied as recorded (raw CDR, same topics, types and offered QoS). Returns the new
+    bag's directory.
+    """
+    file = mcap_file(path)
+    writer = BagWriter(out_dir)
+    schemas, topics = {}, {}
+
+    def on_channel(record):
+        profiles = yaml.safe_load(record.metadata.get('offered_qos_profiles', '')) or None
+        writer.add_topic(record.topic, schemas[record.schema_id].name, profiles=profiles)
+        topics[record.id] = record.topic
+
+    try:
+        _records(file, lambda r: schemas.__setitem__(r.id, r), on_channel,
+                 lambda r: writer.write_raw(topics[r.channel_id], r.data, r.log_time))
+    finally:
+        writer.close()
+    return writer.directory

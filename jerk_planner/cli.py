@@ -101,6 +101,15 @@ def command_replay(args):
     return 0
 
 
+def command_recover(args):
+    from .bag import mcap_file, recover_bag
+    source = mcap_file(args.bag)
+    out = Path(args.out) if args.out else source.parent.with_name(
+        f'{source.parent.name}_recovered')
+    print(f'recovered into {recover_bag(args.bag, out)}')
+    return 0
+
+
 def command_analyze(args):
     from .bag_analysis import analyze_bag, comparison_text, dump_json
     geometry = load_platform(args.platform)
@@ -218,6 +227,12 @@ def build_parser():
     analyze.add_argument('--platform', default=str(config_path('stewart_platform.yaml')),
                          metavar='YAML', help='platform geometry for the pose error')
     analyze.set_defaults(run=command_analyze)
+    recover = commands.add_parser('recover', help='finalise the readable part of a bag whose '
+                                  'writer was killed (for rosbags and ros2 bag)')
+    recover.add_argument('bag', help='bag directory or .mcap file')
+    recover.add_argument('--out', metavar='DIR', help='folder of the new bag (default: '
+                         '<bag>_recovered beside it)')
+    recover.set_defaults(run=command_recover)
     return parser
 
 
