@@ -41,7 +41,8 @@ from geometry_msgs.msg import PoseArray
 import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
@@ -188,6 +189,9 @@ class MockServoNode(Node):
 
 
 def main(args=None):
+    # The events executor (rclpy's C++ one) takes about half the CPU of the single-threaded
+    # executor at the 1 kHz tick (measured 3-4 s against 7-9 s of CPU per 10 s streaming),
+    # which leaves the machine's cores to the planner.
     # rclpy's own SIGINT handler raises KeyboardInterrupt wherever the main thread is, which
     # could cut a servo step's three bag records apart; the handlers here only ask the spin
     # loop to stop between callbacks, and the bag is finalised after it.
@@ -198,7 +202,7 @@ def main(args=None):
     node = None
     try:
         node = MockServoNode()
-        executor = SingleThreadedExecutor()
+        executor = EventsExecutor()
         executor.add_node(node)
         while not stop.is_set():
             executor.spin_once(timeout_sec=0.05)

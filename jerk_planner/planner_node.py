@@ -29,6 +29,7 @@ first, so parameter and replan services stay responsive.
 import array
 from concurrent.futures import Future
 from dataclasses import dataclass, replace
+import sys
 import threading
 import time
 
@@ -40,7 +41,8 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
                                 SetParametersResult)
 import rclpy
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import (ExternalShutdownException, MultiThreadedExecutor,
+                             SingleThreadedExecutor)
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -55,7 +57,7 @@ from .core.poses import PLATFORM_KEYS
 from .core.problem import Mode, ProblemError
 from .core.request import check_strokes, MotionState, plan_request
 from .core.stewart import check_reachable, KinematicsError
-from .core.streaming import horizon_problem, plan_horizon, with_stop
+from .core.streaming import horizon_problem, plan_horizon, STREAM_OPTIONS, with_stop
 from .messages import diagnostic_status, NANOSECONDS
 from .waypoint_messages import (joint_waypoints_from_message, path_from_message,
                                 pose_arrays, poses_from_message)
@@ -64,12 +66,24 @@ LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                      reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 MAX_PLANNING_ATTEMPTS = 4
+#: The planning thread holds the GIL for up to this long (s) before the executor's threads
+#: get it; Python's default (5 ms) delayed message callbacks by tens of milliseconds.
+GIL_SWITCH_INTERVAL = 0.0005
+#: A stream plan's solver stops this long (s) before its takeover, to leave time to publish.
+PUBLISH_MARGIN = 0.01
+#: A stream plan must be ready this long (s) before its takeover, or it is dropped: one
+#: that reaches the servo after its start is joined part-way, and even 1 ms late that
+#: makes a jerk of up to twice the limit at the switch (measured in the servo's bag).
+TRANSPORT_MARGIN = 0.005
 #: A first waypoint this close to the servo's reported position (m) is taken as its start.
 SERVO_STATE_SNAP = 1e-6
+#: How long after start-up (s) the first plan waits for the servo's first joint state.
+STATE_DISCOVERY_TIME = 3.0
 ARRAY_KEYS = ('base_anchors', 'platform_anchors', 'home_position')
 RANGES = {'servo_period': (1e-4, 0.1), 'execution_time': (1e-3, 3600.0),
           'min_interval': (1e-5, 10.0), 'replan_lead_time': (1e-3, 10.0),
-          'weights.time': (1e-9, 1e9), 'weights.jerk': (1e-9, 1e9)}
+          'weights.time': (1e-9, 1e9), 'weights.jerk': (1e-9, 1e9),
+          'solver_time_budget': (0.0, 3600.0)}
 
 
 @dataclass(frozen=True)
@@ -98,8 +112,9 @@ class _Stream:
     A running pose stream: its recent strokes and their times (ns).
 
     A pose's time is its header stamp; without one, one instruction cycle after the
-    previous pose's, unless it arrived more than half a cycle later than that (a slow
-    producer), then half a cycle before its arrival. Each pose is due ``stream.horizon``
+    previous pose's, unless it arrived more than a cycle later than that (a slow producer:
+    then one cycle before its arrival), so that delivery jitter below a cycle does not
+    reach the timing. Each pose is due ``stream.horizon``
     cycles after its time.
     """
 
@@ -114,6 +129,41 @@ class _Running:
 
     plan: object
     stamp_ns: int
+
+
+class _StateReader:
+    """
+    The servo's joint states, read only when asked (for the first plan's start).
+
+    The servo publishes at 1 kHz; taking every message on the node's executor would cost
+    the executor and, through the GIL, the planning thread, so the subscription lives on
+    a node of its own that only the planning thread spins, and is closed after use. Until
+    a first state arrives, a read waits for one up to :data:`STATE_DISCOVERY_TIME` after
+    the reader's start (DDS discovery), so a planner restarted beside a running servo
+    starts from where it holds.
+    """
+
+    def __init__(self, context, topic, callback):
+        self.node = rclpy.create_node('jerk_planner_servo_state', context=context)
+        self.node.create_subscription(JointState, topic, self._on_state, 1, raw=True)
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.node)
+        self.callback = callback
+        self.received = False
+        self.waits_until = time.monotonic() + STATE_DISCOVERY_TIME
+
+    def _on_state(self, data):
+        self.received = True
+        self.callback(data)
+
+    def read(self):
+        """Take the newest joint state received, if any."""
+        wait = 0.0 if self.received else max(self.waits_until - time.monotonic(), 0.0)
+        self.executor.spin_once(timeout_sec=wait)
+
+    def close(self):
+        self.executor.shutdown()
+        self.node.destroy_node()
 
 
 class PlannerNode(Node):
@@ -135,10 +185,10 @@ class PlannerNode(Node):
         self._stream = None
         self.create_timer(0.01, self._check_stream_end)
         self._servo_state = None
+        self._state_reader = None
         state_topic = self.get_parameter('state_topic').value
         if state_topic:
-            self.create_subscription(JointState, state_topic, self._on_servo_state, 1,
-                                     raw=True)
+            self._state_reader = _StateReader(self.context, state_topic, self._on_servo_state)
         self.create_subscription(JointTrajectory, '~/joint_waypoints', self._on_joints, 10)
         self.create_service(Trigger, '~/replan', self._on_replan,
                             callback_group=ReentrantCallbackGroup())
@@ -210,14 +260,7 @@ class PlannerNode(Node):
                               times=times[0] if times else None))
 
     def _on_servo_state(self, data):
-        """
-        Keep the servo's latest joint positions and velocities, in our joint order.
-
-        Only needed until the first plan runs, and the servo publishes at 1 kHz, so the
-        message stays serialized unless it is needed.
-        """
-        if self._running is not None:
-            return
+        """Keep the servo's latest joint positions and velocities, in our joint order."""
         message = deserialize_message(data, JointState)
         names = list(message.name)
         try:
@@ -255,7 +298,7 @@ class PlannerNode(Node):
                 return
             if stamp == 0:
                 cycle = int(round(settings.stream.cycle * NANOSECONDS))
-                stamp = max(stream.arrivals_ns[-1] + cycle, now - cycle // 2)
+                stamp = max(stream.arrivals_ns[-1] + cycle, now - cycle)
             if stamp <= stream.arrivals_ns[-1]:
                 self._report_rejected(f'pose_stream: header.stamp {stamp / 1e9:.6f} s is not '
                                       f'after the previous pose')
@@ -349,6 +392,8 @@ class PlannerNode(Node):
         now = self.get_clock().now().nanoseconds
         running = self._running
         if running is None:
+            if self._state_reader is not None:
+                self._state_reader.read()
             return now + int(lead * NANOSECONDS), self._servo_state
         period = int(round(settings.servo_period * NANOSECONDS))
         steps = -(-(now + int(lead * NANOSECONDS) - running.stamp_ns) // period)
@@ -390,7 +435,7 @@ class PlannerNode(Node):
         """
         Plan one horizon of a stream (:mod:`jerk_planner.core.streaming`).
 
-        A plan finished after its takeover instant is dropped, and the running one
+        A plan not ready 5 ms before its takeover instant is dropped, and the running one
         continues, so the command never jumps.
         """
         window = request.stream
@@ -406,15 +451,17 @@ class PlannerNode(Node):
             newest = (window.arrivals_ns[-1] - stamp) / NANOSECONDS + settings.stream.delay
             raise ProblemError(f'pose_stream: no pose is due after the takeover (the newest '
                                f'is due {newest * 1e3:.1f} ms after it); raise stream.horizon')
-        result = check_strokes(with_stop(plan_horizon(problem)), settings)
+        budget = (stamp - self.get_clock().now().nanoseconds) / NANOSECONDS - PUBLISH_MARGIN
+        options = STREAM_OPTIONS.within(budget)
+        result = check_strokes(with_stop(plan_horizon(problem, options), options), settings)
         if not result.feasible:
             return result, stamp, None
         messages = self._messages(result, stamp, settings)
-        late = self.get_clock().now().nanoseconds - stamp
+        late = self.get_clock().now().nanoseconds - stamp + TRANSPORT_MARGIN * NANOSECONDS
         if late > 0:
-            raise ProblemError(f'pose_stream: the plan was ready {late / 1e6:.1f} ms after '
-                               f'its takeover (solved in {result.solve_time_s * 1e3:.1f} ms: '
-                               f'{result.message}); dropped (raise stream.lead_time)')
+            raise ProblemError(f'pose_stream: the plan was ready {late / 1e6:.1f} ms too late '
+                               f'for its takeover (solved in {result.solve_time_s * 1e3:.1f} '
+                               f'ms: {result.message}); dropped (raise stream.lead_time)')
         return result, stamp, messages
 
     def _plan_and_publish(self, request):
@@ -438,6 +485,9 @@ class PlannerNode(Node):
         self.trajectory_publisher.publish(messages[0])
         self.knot_publisher.publish(messages[1])
         self._running = _Running(result, stamp)
+        if self._state_reader is not None:
+            self._state_reader.close()
+            self._state_reader = None
         ratios = result.peaks.ratios.max(axis=1)
         summary = (f'T={result.execution_time:.6g} s, objective {result.objective:.6g}, '
                    f'peak ratios v {ratios[0]:.3f} a {ratios[1]:.3f} j {ratios[2]:.3f}')
@@ -494,9 +544,12 @@ class PlannerNode(Node):
             self._stopping = True
             self._condition.notify()
         self._worker.join(timeout=5.0)
+        if self._state_reader is not None and not self._worker.is_alive():
+            self._state_reader.close()
 
 
 def main(args=None):
+    sys.setswitchinterval(GIL_SWITCH_INTERVAL)
     rclpy.init(args=args)
     node = None
     try:

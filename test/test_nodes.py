@@ -201,8 +201,8 @@ def test_pose_stream_is_planned_over_a_receding_horizon(nodes):
     Stream one PoseStamped every 20 ms: C2 across every switch, limits, a stop at rest.
 
     How many horizon plans meet their lead time depends on the machine's load; it is
-    printed, not asserted. Every plan ends at rest, so a late one never leaves the servo
-    halting from speed.
+    printed, and only a few are required (a node that could not keep up got 1 or 2).
+    Every plan ends at rest, so a late one never leaves the servo halting from speed.
     """
     import time
     from geometry_msgs.msg import PoseStamped
@@ -236,8 +236,9 @@ def test_pose_stream_is_planned_over_a_receding_horizon(nodes):
         client.plans[-1].points[-1].positions, target, atol=1e-9) and np.allclose(
         client.plans[-1].points[-1].velocities, 0, atol=1e-12), WAIT, 'the stop at rest')
     plans = client.plans[first:]
-    late = sum('ready' in m and 'after its takeover' in m for m in client.planner_messages)
+    late = sum('too late for its takeover' in m for m in client.planner_messages)
     print(f'pose_stream: {len(plans)} plans for {len(quaternions)} poses, {late} too late')
+    assert len(plans) - 1 >= 3
     for plan in plans:
         np.testing.assert_allclose(plan.points[-1].velocities, 0, atol=1e-12)
         np.testing.assert_allclose(plan.points[-1].accelerations, 0, atol=1e-9)
@@ -245,7 +246,7 @@ def test_pose_stream_is_planned_over_a_receding_horizon(nodes):
         switch = (after.header.stamp.sec - before.header.stamp.sec) * 10**9 + (
             after.header.stamp.nanosec - before.header.stamp.nanosec)
         old, new = _points(before), _points(after)
-        assert 0 <= switch and switch % 1_000_000 == 0
+        assert 0 <= switch and switch % 1_000_000 == 0, (switch, before.header, after.header)
         index = min(switch // 1_000_000, len(before.points) - 1)
         for k in range(3):
             np.testing.assert_allclose(new[k][0], old[k][index], atol=1e-9)
@@ -255,6 +256,28 @@ def test_pose_stream_is_planned_over_a_receding_horizon(nodes):
     client.node.destroy_publisher(publisher)
 
 
+def test_solver_time_budget_publishes_only_verified_plans(nodes):
+    """A budget the solver cannot meet: a verified plan or an error naming the deadline."""
+    from std_srvs.srv import Trigger
+    client = nodes.client.node.create_client(Trigger, '/jerk_planner/replan')
+    assert client.wait_for_service(timeout_sec=WAIT)
+    plans = len(nodes.client.plans)
+    _set_parameters(nodes, solver_time_budget=1e-9)
+    try:
+        response = _call(nodes, client, Trigger.Request())
+    finally:
+        _set_parameters(nodes, solver_time_budget=0.0)
+    print(f'solver_time_budget 1 ns: success {response.success}: {response.message}')
+    if response.success:
+        nodes.client.wait(lambda: len(nodes.client.plans) > plans, WAIT, 'the plan')
+        assert_within_limits(nodes.client.plans[-1])
+    else:
+        assert 'deadline' in response.message
+        assert len(nodes.client.plans) == plans
+    response = _call(nodes, client, Trigger.Request())
+    assert response.success and 'deadline' not in response.message
+
+
 def test_bad_request_is_rejected_and_the_last_plan_stays(nodes):
     plans = len(nodes.client.plans)
     last = nodes.client.plans[-1]
@@ -262,8 +285,9 @@ def test_bad_request_is_rejected_and_the_last_plan_stays(nodes):
     quaternions = np.array([[0, 0, 0, 1.0], [0, 0, 0, 1.0]])
     answers = len(nodes.client.planner_messages)
     nodes.client.poses.publish(pose_request(positions, quaternions))
-    nodes.client.wait(lambda: len(nodes.client.planner_messages) > answers, WAIT, 'rejection')
-    assert nodes.client.planner_messages[-1] == 'request rejected: poses[1]: non-finite value'
+    rejection = 'request rejected: poses[1]: non-finite value'
+    nodes.client.wait(lambda: rejection in nodes.client.planner_messages[answers:], WAIT,
+                      'the rejection (diagnostics of an earlier plan may come first)')
     late = []
     from trajectory_msgs.msg import JointTrajectory
     from jerk_planner.planner_node import LATCHED
@@ -485,6 +509,21 @@ def test_killed_servo_leaves_a_bag_readable_to_its_last_flush(nodes, tmp_path, c
     assert np.all(np.abs(steps * 1e3 - np.round(steps * 1e3)) < 1e-6) and np.all(steps > 0)
     assert np.count_nonzero(np.isclose(steps, 1e-3, rtol=0, atol=1e-9)) > 0.9 * steps.size
     assert 'ends early' in capsys.readouterr().err
+    from jerk_planner.cli import main
+    from rosbags.highlevel import AnyReader
+    with pytest.raises(Exception):
+        with AnyReader([bag]):
+            pass
+    assert main(['recover', str(bag), '--out', str(tmp_path / 'recovered')]) == 0
+    kept = read_messages(bag)
+    with AnyReader([tmp_path / 'recovered']) as reader:
+        types = {c.topic: c.msgtype for c in reader.connections}
+        counts = {}
+        for connection, stamp, raw in reader.messages():
+            reader.deserialize(raw, connection.msgtype)
+            counts[connection.topic] = counts.get(connection.topic, 0) + 1
+    assert {topic: types[topic] for topic in kept.types} == kept.types
+    assert counts == {topic: len(messages) for topic, messages in kept.topics.items()}
 
 
 def test_bag_folder_stays_inside_the_output_dir(tmp_path):

@@ -53,7 +53,7 @@ DEFAULTS = {
     'retiming_tolerance': 0.0,
     'retiming_weight': 0.0,
     'retiming_free_ends': 0.0,
-    'stream.horizon': 5,
+    'stream.horizon': 8,
     'stream.lead_time': 0.05,
     'solver_time_budget': 0.0,
 }

@@ -230,18 +230,19 @@ def plan_horizon(problem: Problem, options: SolverOptions = STREAM_OPTIONS) -> P
     than due (the command falls behind and catches up later); failing that too, also end
     at rest there. When the spline at the due times exceeds a limit by more than
     :data:`HOPELESS_RATIO`, moving the knots cannot help, so the anchored solve is skipped.
+    Past the options' deadline no further fallback is tried.
     """
     ratio = float(evaluate(problem, anchored_intervals(problem)).peaks.ratios.max())
     if ratio > HOPELESS_RATIO:
         reason = f'at the due times a limit is exceeded {ratio:.3g} x'
     else:
         anchored = plan(problem, options=options)
-        if anchored.feasible:
+        if anchored.feasible or options.out_of_time:
             return anchored
         reason = anchored.message
     free = plan(replace(problem, anchoring=replace(problem.anchoring, tolerance=np.inf)),
                 options=options)
-    if free.feasible:
+    if free.feasible or options.out_of_time:
         return replace(free, message=f'{free.message} (anchored: {reason})')
     late = replace(problem, mode=Mode.MIN_TIME, execution_time=None, anchoring=None)
     result = plan(late, options=options)
