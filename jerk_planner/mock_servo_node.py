@@ -20,7 +20,9 @@ it gets the last plan on start), steps the actuator model of
 :mod:`jerk_planner.core.servo_model` once per servo period, stepping as many periods as have
 elapsed in each timer tick, so the simulated rate is exact whatever the timer's jitter, and
 samples are stamped on the trajectory's own time base. Publishes ``~/joint_states`` and
-its status on ``/diagnostics``. Logs to a rosbag2 MCAP bag (see :mod:`jerk_planner.bag`):
+its status on ``/diagnostics``, and the newest trajectory it received, as received, on
+``~/active_trajectory`` (latched), so that a planner restarted mid-motion can take over
+from the command it is executing. Logs to a rosbag2 MCAP bag (see :mod:`jerk_planner.bag`):
 the received trajectories, waypoints and planner diagnostics as raw CDR, and per servo
 step the commanded state, the actual state and the tracking error as
 ``sensor_msgs/JointState`` on ``/mock_servo/commanded``, ``/mock_servo/actual`` and
@@ -111,6 +113,8 @@ class MockServoNode(Node):
             self.create_subscription(message_type, topic, self._logger_for(topic), 10,
                                      raw=True)
         self.state_publisher = self.create_publisher(JointState, '~/joint_states', 10)
+        self.active_publisher = self.create_publisher(JointTrajectory, '~/active_trajectory',
+                                                      LATCHED)
         self.diagnostics_publisher = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_timer(self.period, self._tick)
         self.create_timer(0.5, self._publish_status)
@@ -144,6 +148,7 @@ class MockServoNode(Node):
             self.get_logger().warning(f'trajectory start is {late:.1f} ms in the past: '
                                       'executing from that offset')
         self.execution.offer(trajectory)
+        self.active_publisher.publish(bytes(data))
 
     def _tick(self):
         if self.model is None:

@@ -58,7 +58,7 @@ from .core.problem import Mode, ProblemError
 from .core.request import check_strokes, MotionState, plan_request
 from .core.stewart import check_reachable, KinematicsError
 from .core.streaming import horizon_problem, plan_horizon, STREAM_OPTIONS, with_stop
-from .messages import diagnostic_status, NANOSECONDS
+from .messages import diagnostic_status, NANOSECONDS, TrajectoryArrays
 from .waypoint_messages import (joint_waypoints_from_message, path_from_message,
                                 pose_arrays, poses_from_message)
 
@@ -133,19 +133,23 @@ class _Running:
 
 class _StateReader:
     """
-    The servo's joint states, read only when asked (for the first plan's start).
+    What the servo does, read only when asked (for the first plan's start).
 
-    The servo publishes at 1 kHz; taking every message on the node's executor would cost
-    the executor and, through the GIL, the planning thread, so the subscription lives on
-    a node of its own that only the planning thread spins, and is closed after use. Until
-    a first state arrives, a read waits for one up to :data:`STATE_DISCOVERY_TIME` after
-    the reader's start (DDS discovery), so a planner restarted beside a running servo
-    starts from where it holds.
+    Its joint states (1 kHz) and the trajectory it executes (latched). Taking every joint
+    state on the node's executor would cost the executor and, through the GIL, the
+    planning thread, so the subscriptions live on a node of their own that only the
+    planning thread spins, and are closed after use. Until a first joint state arrives, a
+    read waits for one up to :data:`STATE_DISCOVERY_TIME` after the reader's start (DDS
+    discovery), so a planner restarted beside a running servo starts from where it is.
     """
 
-    def __init__(self, context, topic, callback):
+    def __init__(self, context, state_topic, trajectory_topic, callback):
         self.node = rclpy.create_node('jerk_planner_servo_state', context=context)
-        self.node.create_subscription(JointState, topic, self._on_state, 1, raw=True)
+        self.trajectory = None
+        if trajectory_topic:
+            self.node.create_subscription(JointTrajectory, trajectory_topic,
+                                          self._on_trajectory, LATCHED, raw=True)
+        self.node.create_subscription(JointState, state_topic, self._on_state, 1, raw=True)
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.node)
         self.callback = callback
@@ -156,10 +160,28 @@ class _StateReader:
         self.received = True
         self.callback(data)
 
-    def read(self):
-        """Take the newest joint state received, if any."""
+    def _on_trajectory(self, data):
+        self.trajectory = TrajectoryArrays.of_message(deserialize_message(data, JointTrajectory))
+
+    def read(self, moving):
+        """
+        Take the newest joint state and trajectory received, if any.
+
+        While ``moving()`` says the servo moves, also wait (within the discovery time) for
+        the trajectory it executes, which arrives after the first joint states.
+        """
         wait = 0.0 if self.received else max(self.waits_until - time.monotonic(), 0.0)
         self.executor.spin_once(timeout_sec=wait)
+        for _ in range(3):
+            self.executor.spin_once(timeout_sec=0.0)
+        while self.trajectory is None and moving() and time.monotonic() < self.waits_until:
+            self.executor.spin_once(timeout_sec=self.waits_until - time.monotonic())
+
+    def command_at(self, joint_names, earliest_ns):
+        """Return the servo's command at its first step not before ``earliest_ns``, or None."""
+        if self.trajectory is None:
+            return None
+        return self.trajectory.command_at(joint_names, earliest_ns)
 
     def close(self):
         self.executor.shutdown()
@@ -188,7 +210,9 @@ class PlannerNode(Node):
         self._state_reader = None
         state_topic = self.get_parameter('state_topic').value
         if state_topic:
-            self._state_reader = _StateReader(self.context, state_topic, self._on_servo_state)
+            self._state_reader = _StateReader(
+                self.context, state_topic, self.get_parameter('servo_trajectory_topic').value,
+                self._on_servo_state)
         self.create_subscription(JointTrajectory, '~/joint_waypoints', self._on_joints, 10)
         self.create_service(Trigger, '~/replan', self._on_replan,
                             callback_group=ReentrantCallbackGroup())
@@ -392,9 +416,16 @@ class PlannerNode(Node):
         now = self.get_clock().now().nanoseconds
         running = self._running
         if running is None:
-            if self._state_reader is not None:
-                self._state_reader.read()
-            return now + int(lead * NANOSECONDS), self._servo_state
+            earliest = now + int(lead * NANOSECONDS)
+            if self._state_reader is None:
+                return earliest, None
+            self._state_reader.read(lambda: self._servo_state is not None and bool(
+                np.any(np.abs(self._servo_state.velocities) > SERVO_STATE_SNAP)))
+            executing = self._state_reader.command_at(settings.joint_names, earliest)
+            if executing is not None:
+                stamp, *state = executing
+                return stamp, MotionState(*state)
+            return earliest, self._servo_state
         period = int(round(settings.servo_period * NANOSECONDS))
         steps = -(-(now + int(lead * NANOSECONDS) - running.stamp_ns) // period)
         stamp = running.stamp_ns + max(steps, 0) * period
@@ -411,11 +442,12 @@ class PlannerNode(Node):
         """
         lead = settings.replan_lead_time
         for _ in range(MAX_PLANNING_ATTEMPTS):
+            started = time.monotonic()
             stamp, start = self._takeover(settings, lead)
             if self._running is None and start is not None and np.allclose(
-                    request.waypoints[0], start.positions, rtol=0, atol=SERVO_STATE_SNAP):
+                    request.waypoints[0], start.positions, rtol=0, atol=SERVO_STATE_SNAP) and (
+                    not np.any(start.velocities) and not np.any(start.accelerations)):
                 start = None
-            started = time.monotonic()
             result = plan_request(settings, request.waypoints, request.duration, start,
                                   cycle=request.cycle, times=request.times)
             if not result.feasible:

@@ -381,6 +381,42 @@ def test_restarted_planner_starts_from_where_the_servo_holds(nodes):
     assert int(client.servo.get('trajectories_refused', 0)) == refused
 
 
+def test_planner_restarted_mid_motion_takes_over_from_the_servos_command(nodes):
+    """Kill the planner while the servo moves; the new plan continues its command, C2."""
+    import signal
+    client = nodes.client
+    names = [f'leg_{i}' for i in range(1, 7)]
+    _wait_until_executed(nodes, client.plans[-1])
+    held = np.array(client.plans[-1].points[-1].positions)
+    old = _send(nodes, client.joints, joint_request(names, (held + 0.03)[None, :], 6.0),
+                len(client.plans))
+    old_stamp = old.header.stamp.sec * 10**9 + old.header.stamp.nanosec
+    clock = client.node.get_clock()
+    client.wait(lambda: clock.now().nanoseconds > old_stamp + 500_000_000, WAIT,
+                'the motion to be under way')
+    nodes.planner.send_signal(signal.SIGKILL)
+    nodes.planner.wait()
+    received = int(client.servo.get('trajectories_received', 0))
+    refused = int(client.servo.get('trajectories_refused', 0))
+    nodes.planner = start_node('planner_node', ['--params-file', PARAMS],
+                               nodes.env, nodes.work / 'planner_restarted_moving.log')
+    client.wait(lambda: client.node.count_subscribers('/mock_servo/joint_states') > 0, WAIT,
+                "the new planner's subscription to the servo's joint states")
+    plan = _send(nodes, client.joints, joint_request(names, (held - 0.01)[None, :], 3.0),
+                 len(client.plans))
+    offset = plan.header.stamp.sec * 10**9 + plan.header.stamp.nanosec - old_stamp
+    index = offset // 1_000_000
+    assert offset % 1_000_000 == 0 and 500 < index < len(old.points) - 1
+    before, after = _points(old), _points(plan)
+    assert np.abs(before[1][index]).max() > 1e-3
+    for k in range(3):
+        np.testing.assert_allclose(after[k][0], before[k][index], rtol=0, atol=1e-12)
+    client.wait(lambda: int(client.servo.get('trajectories_received', 0)) > received, WAIT,
+                'the servo to take the new plan')
+    _wait_until_executed(nodes, plan)
+    assert int(client.servo.get('trajectories_refused', 0)) == refused
+
+
 def _rss_kib(pid):
     for line in Path(f'/proc/{pid}/status').read_text().splitlines():
         if line.startswith('VmRSS:'):

@@ -35,6 +35,7 @@ DEFAULTS = {
     'joint_names': ['leg_1', 'leg_2', 'leg_3', 'leg_4', 'leg_5', 'leg_6'],
     'frame_id': 'base_link',
     'state_topic': '/mock_servo/joint_states',
+    'servo_trajectory_topic': '/mock_servo/active_trajectory',
     'servo_period': 0.001,
     'mode': 'fixed_time',
     'execution_time': 4.0,
@@ -63,6 +64,9 @@ DESCRIPTIONS = {
     'frame_id': 'frame of incoming poses and of published trajectories',
     'state_topic': 'sensor_msgs/JointState of the servo; the first plan after a (re)start '
                    "starts from it ('' to start from the first waypoint)",
+    'servo_trajectory_topic': 'trajectory_msgs/JointTrajectory the servo executes (latched); '
+                              'a planner restarted mid-motion takes over from its command '
+                              "at the takeover ('' to ignore it)",
     'servo_period': 'period of the published trajectory points, s',
     'mode': 'fixed_time, min_time or time_jerk',
     'execution_time': 'total time T for fixed_time, s (a JointTrajectory request may carry '
@@ -93,7 +97,7 @@ DESCRIPTIONS = {
                           'it the best iterate is verified and published only if feasible',
 }
 
-READ_ONLY = ('joint_names', 'servo_period', 'state_topic')
+READ_ONLY = ('joint_names', 'servo_period', 'state_topic', 'servo_trajectory_topic')
 
 
 def _positive(name, value):
