@@ -79,6 +79,8 @@ TRANSPORT_MARGIN = 0.005
 SERVO_STATE_SNAP = 1e-6
 #: How long after start-up (s) the first plan waits for the servo's first joint state.
 STATE_DISCOVERY_TIME = 3.0
+#: After that, how long (s) a read of the servo's state may wait for a fresh one.
+STATE_READ_TIME = 0.05
 ARRAY_KEYS = ('base_anchors', 'platform_anchors', 'home_position')
 RANGES = {'servo_period': (1e-4, 0.1), 'execution_time': (1e-3, 3600.0),
           'min_interval': (1e-5, 10.0), 'replan_lead_time': (1e-3, 10.0),
@@ -138,9 +140,9 @@ class _StateReader:
     Its joint states (1 kHz) and the trajectory it executes (latched). Taking every joint
     state on the node's executor would cost the executor and, through the GIL, the
     planning thread, so the subscriptions live on a node of their own that only the
-    planning thread spins, and are closed after use. Until a first joint state arrives, a
-    read waits for one up to :data:`STATE_DISCOVERY_TIME` after the reader's start (DDS
-    discovery), so a planner restarted beside a running servo starts from where it is.
+    planning thread spins, and are closed after use. A read waits for a fresh joint state
+    up to :data:`STATE_DISCOVERY_TIME` after the reader's start (DDS discovery), so a
+    planner restarted beside a running servo starts from where it is.
     """
 
     def __init__(self, context, state_topic, trajectory_topic, callback):
@@ -153,11 +155,11 @@ class _StateReader:
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.node)
         self.callback = callback
-        self.received = False
+        self.states_taken = 0
         self.waits_until = time.monotonic() + STATE_DISCOVERY_TIME
 
     def _on_state(self, data):
-        self.received = True
+        self.states_taken += 1
         self.callback(data)
 
     def _on_trajectory(self, data):
@@ -165,17 +167,19 @@ class _StateReader:
 
     def read(self, moving):
         """
-        Take the newest joint state and trajectory received, if any.
+        Take the newest joint state and the newest trajectory received.
 
-        While ``moving()`` says the servo moves, also wait (within the discovery time) for
-        the trajectory it executes, which arrives after the first joint states.
+        Spins until a joint state newer than the last read is taken and, while
+        ``moving()`` says the servo moves, the trajectory it executes, for at most
+        :data:`STATE_READ_TIME` (or until the discovery time has passed).
         """
-        wait = 0.0 if self.received else max(self.waits_until - time.monotonic(), 0.0)
-        self.executor.spin_once(timeout_sec=wait)
-        for _ in range(3):
-            self.executor.spin_once(timeout_sec=0.0)
-        while self.trajectory is None and moving() and time.monotonic() < self.waits_until:
-            self.executor.spin_once(timeout_sec=self.waits_until - time.monotonic())
+        taken = self.states_taken
+        deadline = max(self.waits_until, time.monotonic() + STATE_READ_TIME)
+        while self.states_taken == taken or (self.trajectory is None and moving()):
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return
+            self.executor.spin_once(timeout_sec=min(left, STATE_READ_TIME))
 
     def command_at(self, joint_names, earliest_ns):
         """Return the servo's command at its first step not before ``earliest_ns``, or None."""

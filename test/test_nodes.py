@@ -388,7 +388,7 @@ def test_planner_restarted_mid_motion_takes_over_from_the_servos_command(nodes):
     names = [f'leg_{i}' for i in range(1, 7)]
     _wait_until_executed(nodes, client.plans[-1])
     held = np.array(client.plans[-1].points[-1].positions)
-    old = _send(nodes, client.joints, joint_request(names, (held + 0.03)[None, :], 6.0),
+    old = _send(nodes, client.joints, joint_request(names, (held + 0.03)[None, :], 20.0),
                 len(client.plans))
     old_stamp = old.header.stamp.sec * 10**9 + old.header.stamp.nanosec
     clock = client.node.get_clock()
