@@ -45,8 +45,8 @@ class Client:
         from diagnostic_msgs.msg import DiagnosticArray
         from geometry_msgs.msg import PoseArray
         from nav_msgs.msg import Path
+        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
         from trajectory_msgs.msg import JointTrajectory
-        from .planner_node import LATCHED
         self.rclpy = rclpy
         rclpy.init()
         self.node = rclpy.create_node('jerk_planner_demo')
@@ -58,8 +58,13 @@ class Client:
         self.servo = {}
         self.planner_messages = []
         self.acknowledgements = 0
+        # Latched like the publisher, but deep: a stream publishes a plan every cycle, and
+        # a depth of 1 would drop plans whenever this node spins late.
+        every_plan = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_LAST,
+                                reliability=ReliabilityPolicy.RELIABLE,
+                                durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.node.create_subscription(JointTrajectory, '/jerk_planner/joint_trajectory',
-                                      lambda m: self.plans.append(m), LATCHED)
+                                      lambda m: self.plans.append(m), every_plan)
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 50)
 
     def _on_diagnostics(self, message):
