@@ -155,8 +155,26 @@ def minimum_time_rows():
     return rows
 
 
+#: Planner settings the latency is measured with: the paper's 20 ms instruction cycle (4
+#: poses then cannot be reached in time, so extend_time also solves for the minimum
+#: feasible T), and T = 4 s shared by paper Eq. 20 (a fixed-time solve only).
+LATENCY_TIMINGS = (('20 ms cycle (extend_time)', []),
+                   ('T = 4 s (fixed time)', ['-p', 'instruction_cycle:=0.0']))
+
+
 def latency_rows(requests: int):
-    """Time a PoseArray published -> JointTrajectory received, another process, DDS."""
+    """
+    Time a PoseArray published -> JointTrajectory received, another process, DDS.
+
+    Received means the serialized message arrived (a raw subscription): decoding 4,000
+    points into rclpy objects is the client's cost, not the planner's.
+    """
+    return [dict(row, timing=label) for label, arguments in LATENCY_TIMINGS
+            for row in _latency_rows(requests, arguments)]
+
+
+def _latency_rows(requests: int, arguments):
+    """:func:`latency_rows` for one planner started with ``arguments``."""
     import os
     import tempfile
     from scipy.spatial.transform import Rotation
@@ -169,9 +187,15 @@ def latency_rows(requests: int):
     env = isolated_environment(work / 'ros_log', int(os.environ.get('ROS_DOMAIN_ID', '77')))
     previous = {k: os.environ.get(k) for k in env}
     os.environ.update(env)
-    planner = start_node('planner_node', ['--params-file', str(params)], env,
-                         work / 'planner.log')
+    planner = start_node('planner_node', ['--params-file', str(params), '-p', "state_topic:=''",
+                                          *arguments], env, work / 'planner.log')
     client = Client()
+    from trajectory_msgs.msg import JointTrajectory
+    from .planner_node import LATCHED
+    arrivals = []
+    client.node.create_subscription(JointTrajectory, '/jerk_planner/joint_trajectory',
+                                    lambda _: arrivals.append(time.perf_counter()), LATCHED,
+                                    raw=True)
     rows = []
     try:
         home = pose_request(geometry.home_position[None, :], np.array([[0, 0, 0, 1.0]]))
@@ -185,10 +209,12 @@ def latency_rows(requests: int):
                 quaternions = Rotation.from_euler('x', roll[:, None]).as_quat()
                 positions = np.tile(geometry.home_position, (count, 1))
                 plans, answers = len(client.plans), len(client.planner_messages)
+                received = len(arrivals)
                 started = time.perf_counter()
                 client.poses.publish(pose_request(positions, quaternions))
-                client.wait(lambda: len(client.plans) > plans, 60.0, 'a plan')
-                latencies.append(time.perf_counter() - started)
+                client.wait(lambda: len(arrivals) > received, 60.0, 'a plan')
+                latencies.append(arrivals[-1] - started)
+                client.wait(lambda: len(client.plans) > plans, 60.0, 'the decoded plan')
                 client.wait(lambda: len(client.planner_messages) > answers, 60.0,
                             "the plan's diagnostics")
             rows.append({'poses': count, 'requests': requests,
@@ -276,9 +302,9 @@ def main(argv=None):
                   f"{r['speedup']:.0f}x"] for r in messages]))
     latency = latency_rows(args.latency_requests)
     print('\nNode latency: PoseArray published -> JointTrajectory received (DDS, localhost)')
-    print(table(['poses', 'requests', 'p50 [ms]', 'p99 [ms]', 'max [ms]'],
-                [[r['poses'], r['requests'], f"{r['p50_ms']:.1f}", f"{r['p99_ms']:.1f}",
-                  f"{r['max_ms']:.1f}"] for r in latency]))
+    print(table(['timing', 'poses', 'requests', 'p50 [ms]', 'p99 [ms]', 'max [ms]'],
+                [[r['timing'], r['poses'], r['requests'], f"{r['p50_ms']:.1f}",
+                  f"{r['p99_ms']:.1f}", f"{r['max_ms']:.1f}"] for r in latency]))
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({'solver': rows, 'scale': scale, 'quality': quality,

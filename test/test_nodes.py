@@ -354,22 +354,29 @@ def test_servo_refuses_a_trajectory_that_would_jump(nodes):
     client.node.destroy_publisher(publisher)
 
 
+def _kill_and_restart_planner(nodes, log_name):
+    """SIGKILL the planner, start a new one; return the servo's received and refused counts."""
+    import signal
+    nodes.planner.send_signal(signal.SIGKILL)
+    nodes.planner.wait()
+    received = int(nodes.client.servo.get('trajectories_received', 0))
+    refused = int(nodes.client.servo.get('trajectories_refused', 0))
+    nodes.planner = start_node('planner_node', ['--params-file', PARAMS], nodes.env,
+                               nodes.work / log_name)
+    nodes.client.wait(
+        lambda: nodes.client.node.count_subscribers('/mock_servo/joint_states') > 0, WAIT,
+        "the new planner's subscription to the servo's joint states")
+    return received, refused
+
+
 def test_restarted_planner_starts_from_where_the_servo_holds(nodes):
     """Kill the planner; a new one learns the servo's position from its joint states."""
-    import signal
     client = nodes.client
     names = [f'leg_{i}' for i in range(1, 7)]
     held = np.full(6, 0.01)
     _send(nodes, client.joints, joint_request(names, held[None, :], 1.0), len(client.plans))
     client.wait(lambda: client.servo.get('state') == 'idle', WAIT, 'the servo to hold')
-    nodes.planner.send_signal(signal.SIGKILL)
-    nodes.planner.wait()
-    received = int(client.servo.get('trajectories_received', 0))
-    refused = int(client.servo.get('trajectories_refused', 0))
-    nodes.planner = start_node('planner_node', ['--params-file', PARAMS],
-                               nodes.env, nodes.work / 'planner_restarted.log')
-    client.wait(lambda: client.node.count_subscribers('/mock_servo/joint_states') > 0, WAIT,
-                "the new planner's subscription to the servo's joint states")
+    received, refused = _kill_and_restart_planner(nodes, 'planner_restarted.log')
     target = held + 0.004
     plans = len(client.plans)
     plan = _send(nodes, client.joints, joint_request(names, target[None, :], 1.0), plans)
@@ -383,7 +390,6 @@ def test_restarted_planner_starts_from_where_the_servo_holds(nodes):
 
 def test_planner_restarted_mid_motion_takes_over_from_the_servos_command(nodes):
     """Kill the planner while the servo moves; the new plan continues its command, C2."""
-    import signal
     client = nodes.client
     names = [f'leg_{i}' for i in range(1, 7)]
     _wait_until_executed(nodes, client.plans[-1])
@@ -394,14 +400,7 @@ def test_planner_restarted_mid_motion_takes_over_from_the_servos_command(nodes):
     clock = client.node.get_clock()
     client.wait(lambda: clock.now().nanoseconds > old_stamp + 500_000_000, WAIT,
                 'the motion to be under way')
-    nodes.planner.send_signal(signal.SIGKILL)
-    nodes.planner.wait()
-    received = int(client.servo.get('trajectories_received', 0))
-    refused = int(client.servo.get('trajectories_refused', 0))
-    nodes.planner = start_node('planner_node', ['--params-file', PARAMS],
-                               nodes.env, nodes.work / 'planner_restarted_moving.log')
-    client.wait(lambda: client.node.count_subscribers('/mock_servo/joint_states') > 0, WAIT,
-                "the new planner's subscription to the servo's joint states")
+    received, refused = _kill_and_restart_planner(nodes, 'planner_restarted_moving.log')
     plan = _send(nodes, client.joints, joint_request(names, (held - 0.01)[None, :], 3.0),
                  len(client.plans))
     offset = plan.header.stamp.sec * 10**9 + plan.header.stamp.nanosec - old_stamp
