@@ -28,7 +28,7 @@ import time
 
 import numpy as np
 
-from .core.planner import minimum_feasible_time, plan
+from .core.planner import evaluate, minimum_feasible_time, plan, proportional_intervals
 from .core.problem import Limits, Mode, Problem
 from .core.problem_file import load_problem
 from .core.sampling import sampled_peaks
@@ -37,15 +37,27 @@ from .report import table
 from .resources import config_path
 
 
-def smooth_problem(point_count: int, joint_count: int = 6, seed: int = 0) -> Problem:
-    """Random smooth via points (a random walk in each joint) at 1.5 x the minimum time."""
+def smooth_problem(point_count: int, joint_count: int = 6, seed: int = 0,
+                   minimum_time: bool = True) -> Problem:
+    """
+    Random smooth via points (a random walk in each joint) at 1.5 x a feasible time.
+
+    That time is the minimum feasible T, or, with ``minimum_time`` False (long paths,
+    where the minimum-time solve itself takes minutes), the T at which the intervals of
+    paper Eq. 20 meet every limit by time scaling (a feasible start for the solver).
+    """
     rng = np.random.default_rng(seed)
     waypoints = np.cumsum(rng.normal(scale=0.2, size=(point_count, joint_count)), axis=0)
     limits = Limits(np.full(joint_count, 1.0), np.full(joint_count, 2.0),
                     np.full(joint_count, 5.0))
     problem = Problem(waypoints, limits, mode=Mode.MIN_TIME)
-    return dataclasses.replace(problem, mode=Mode.FIXED_TIME,
-                               execution_time=1.5 * minimum_feasible_time(problem))
+    if minimum_time:
+        duration = minimum_feasible_time(problem)
+    else:
+        unit = dataclasses.replace(problem, mode=Mode.FIXED_TIME, execution_time=1.0)
+        ratios = evaluate(unit, proportional_intervals(unit)).peaks.ratios.max(axis=1)
+        duration = max(ratios[0], np.sqrt(ratios[1]), np.cbrt(ratios[2]))
+    return dataclasses.replace(problem, mode=Mode.FIXED_TIME, execution_time=1.5 * duration)
 
 
 def _median_time(function, repeats):
@@ -79,8 +91,8 @@ def solver_rows(repeats: int):
 SCALE = (100, 300, 1000)
 #: Above this many via points the finite-difference baseline would take over a minute.
 BASELINE_MAX_POINTS = 30
-#: Above this many via points the default solver itself takes over a minute (K = 201: 60 s).
-OURS_MAX_POINTS = 100
+#: Above this many via points the default solver is not run.
+OURS_MAX_POINTS = 300
 
 
 def scale_rows():
@@ -89,9 +101,10 @@ def scale_rows():
     for k in SCALE:
         row = {'problem': f'random K={k}', 'via_points': k}
         if k > OURS_MAX_POINTS:
-            row['note'] = 'not run: the default solver takes over a minute (K=201: 60 s)'
+            row['note'] = f'not run: growth from K={OURS_MAX_POINTS} puts it over 10 minutes'
         else:
-            elapsed, result = _median_time(lambda: plan(smooth_problem(k)), 1)
+            problem = smooth_problem(k, minimum_time=False)
+            elapsed, result = _median_time(lambda: plan(problem), 1)
             row.update(ours_s=elapsed, ours_objective=result.objective,
                        ours_status=result.status.value,
                        note='finite differences not run: over a minute')
