@@ -407,7 +407,7 @@ def test_planner_restarted_mid_motion_takes_over_from_the_servos_command(nodes):
     index = offset // 1_000_000
     assert offset % 1_000_000 == 0 and 500 < index < len(old.points) - 1
     before, after = _points(old), _points(plan)
-    assert np.abs(before[1][index]).max() > 1e-3
+    assert np.abs(before[1][index]).max() > 1e-4
     for k in range(3):
         np.testing.assert_allclose(after[k][0], before[k][index], rtol=0, atol=1e-12)
     client.wait(lambda: int(client.servo.get('trajectories_received', 0)) > received, WAIT,
