@@ -28,7 +28,8 @@ import time
 
 import numpy as np
 
-from .core.planner import evaluate, minimum_feasible_time, plan, proportional_intervals
+from .core.planner import (minimum_feasible_time, plan, proportional_intervals,
+                           scaled_feasible_time)
 from .core.problem import Limits, Mode, Problem
 from .core.problem_file import load_problem
 from .core.sampling import sampled_peaks
@@ -54,9 +55,7 @@ def smooth_problem(point_count: int, joint_count: int = 6, seed: int = 0,
     if minimum_time:
         duration = minimum_feasible_time(problem)
     else:
-        unit = dataclasses.replace(problem, mode=Mode.FIXED_TIME, execution_time=1.0)
-        ratios = evaluate(unit, proportional_intervals(unit)).peaks.ratios.max(axis=1)
-        duration = max(ratios[0], np.sqrt(ratios[1]), np.cbrt(ratios[2]))
+        duration = scaled_feasible_time(problem, proportional_intervals(problem))
     return dataclasses.replace(problem, mode=Mode.FIXED_TIME, execution_time=1.5 * duration)
 
 

@@ -12,13 +12,13 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Small rclpy message helpers: times in nanoseconds, diagnostics, a trajectory's command."""
-
-from dataclasses import dataclass
+"""Small rclpy message helpers: times in nanoseconds, diagnostics, sampled trajectories."""
 
 from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 import numpy as np
+
+from .core.execution import SampledTrajectory
 
 NANOSECONDS = 1_000_000_000
 
@@ -36,44 +36,28 @@ def diagnostic_status(name, level, message, values: dict) -> DiagnosticStatus:
                             values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
 
 
-@dataclass(frozen=True)
-class TrajectoryArrays:
-    """A JointTrajectory as arrays: start (ns), offsets (ns, shape (k,)), and (k, N) states."""
+def sampled_trajectory(message, period_ns: int, joint_names=None):
+    """
+    Return a servo-period JointTrajectory as a :class:`SampledTrajectory`.
 
-    stamp_ns: int
-    names: tuple
-    offsets_ns: np.ndarray
-    positions: np.ndarray
-    velocities: np.ndarray
-    accelerations: np.ndarray
+    With ``joint_names``, its columns in that order. None without points, without
+    velocities and accelerations on every point, or when one of ``joint_names`` is missing.
+    """
+    names = tuple(message.joint_names)
+    points = message.points
+    if not points or any(len(p.velocities) != len(names) or len(p.accelerations)
+                         != len(names) for p in points):
+        return None
+    if joint_names is None:
+        joint_names = names
+    elif any(name not in names for name in joint_names):
+        return None
+    order = [names.index(name) for name in joint_names]
 
-    @classmethod
-    def of_message(cls, message) -> 'TrajectoryArrays | None':
-        """Decode once; None without points or without velocities and accelerations."""
-        names = tuple(message.joint_names)
-        points = message.points
-        if not points or any(len(p.velocities) != len(names) or len(p.accelerations)
-                             != len(names) for p in points):
-            return None
-        return cls(time_nanoseconds(message.header.stamp), names,
-                   np.array([p.time_from_start.sec * NANOSECONDS + p.time_from_start.nanosec
-                             for p in points]),
-                   np.array([p.positions for p in points], dtype=float),
-                   np.array([p.velocities for p in points], dtype=float),
-                   np.array([p.accelerations for p in points], dtype=float))
+    def columns(field):
+        values = np.array([getattr(p, field) for p in points], dtype=float)
+        return np.ascontiguousarray(values[:, order])
 
-    def command_at(self, joint_names, earliest_ns: int):
-        """
-        Return the command at the first point not before ``earliest_ns``, in joint_names order.
-
-        Returns (stamp_ns, positions, velocities, accelerations), or None when the
-        trajectory has ended by then or lacks one of the joints.
-        """
-        if any(name not in self.names for name in joint_names):
-            return None
-        order = [self.names.index(name) for name in joint_names]
-        index = int(np.searchsorted(self.offsets_ns, earliest_ns - self.stamp_ns))
-        if index >= self.offsets_ns.size:
-            return None
-        return (self.stamp_ns + int(self.offsets_ns[index]), self.positions[index, order],
-                self.velocities[index, order], self.accelerations[index, order])
+    return SampledTrajectory(time_nanoseconds(message.header.stamp), tuple(joint_names),
+                             columns('positions'), columns('velocities'),
+                             columns('accelerations'), period_ns)

@@ -40,7 +40,6 @@ import threading
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseArray
-import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
 from rclpy.executors import ExternalShutdownException
@@ -51,9 +50,9 @@ from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from .core.execution import SampledTrajectory, TrajectoryExecutor
+from .core.execution import TrajectoryExecutor
 from .core.servo_model import ActuatorParameters, ServoModel
-from .messages import diagnostic_status, NANOSECONDS, time_nanoseconds
+from .messages import diagnostic_status, NANOSECONDS, sampled_trajectory
 from .planner_node import LATCHED
 from .servo_log import open_servo_bag, RAW_TOPICS, TRAJECTORY_TOPIC, write_step
 
@@ -129,15 +128,12 @@ class MockServoNode(Node):
     def _on_trajectory(self, data):
         now = self.get_clock().now().nanoseconds
         self.bag.write_raw(TRAJECTORY_TOPIC, data, now)
-        message = deserialize_message(data, JointTrajectory)
-        if not message.points:
-            self.get_logger().warning('ignored an empty trajectory')
+        trajectory = sampled_trajectory(deserialize_message(data, JointTrajectory),
+                                        self.period_ns)
+        if trajectory is None:
+            self.get_logger().warning('ignored a trajectory without points, velocities or '
+                                      'accelerations')
             return
-        trajectory = SampledTrajectory(
-            time_nanoseconds(message.header.stamp), tuple(message.joint_names),
-            np.array([p.positions for p in message.points]),
-            np.array([p.velocities for p in message.points]),
-            np.array([p.accelerations for p in message.points]), self.period_ns)
         self.trajectories_received += 1
         if self.model is None:
             self.model = ServoModel(self.actuator, self.period, trajectory.positions[0])
@@ -148,7 +144,7 @@ class MockServoNode(Node):
             self.get_logger().warning(f'trajectory start is {late:.1f} ms in the past: '
                                       'executing from that offset')
         self.execution.offer(trajectory)
-        self.active_publisher.publish(bytes(data))
+        self.active_publisher.publish(data)
 
     def _tick(self):
         if self.model is None:

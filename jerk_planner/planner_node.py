@@ -58,7 +58,7 @@ from .core.problem import Mode, ProblemError
 from .core.request import check_strokes, MotionState, plan_request
 from .core.stewart import check_reachable, KinematicsError
 from .core.streaming import horizon_problem, plan_horizon, STREAM_OPTIONS, with_stop
-from .messages import diagnostic_status, NANOSECONDS, TrajectoryArrays
+from .messages import diagnostic_status, NANOSECONDS, sampled_trajectory
 from .waypoint_messages import (joint_waypoints_from_message, path_from_message,
                                 pose_arrays, poses_from_message)
 
@@ -145,7 +145,8 @@ class _StateReader:
     planner restarted beside a running servo starts from where it is.
     """
 
-    def __init__(self, context, state_topic, trajectory_topic, callback):
+    def __init__(self, context, state_topic, trajectory_topic, callback, joint_names,
+                 period_ns):
         self.node = rclpy.create_node('jerk_planner_servo_state', context=context)
         self.trajectory = None
         if trajectory_topic:
@@ -155,6 +156,8 @@ class _StateReader:
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.node)
         self.callback = callback
+        self.joint_names = joint_names
+        self.period_ns = period_ns
         self.states_taken = 0
         self.waits_until = time.monotonic() + STATE_DISCOVERY_TIME
 
@@ -163,7 +166,8 @@ class _StateReader:
         self.callback(data)
 
     def _on_trajectory(self, data):
-        self.trajectory = TrajectoryArrays.of_message(deserialize_message(data, JointTrajectory))
+        self.trajectory = sampled_trajectory(deserialize_message(data, JointTrajectory),
+                                             self.period_ns, self.joint_names)
 
     def read(self, moving):
         """
@@ -181,11 +185,11 @@ class _StateReader:
                 return
             self.executor.spin_once(timeout_sec=min(left, STATE_READ_TIME))
 
-    def command_at(self, joint_names, earliest_ns):
+    def command_from(self, earliest_ns):
         """Return the servo's command at its first step not before ``earliest_ns``, or None."""
         if self.trajectory is None:
             return None
-        return self.trajectory.command_at(joint_names, earliest_ns)
+        return self.trajectory.first_step_from(earliest_ns)
 
     def close(self):
         self.executor.shutdown()
@@ -216,7 +220,8 @@ class PlannerNode(Node):
         if state_topic:
             self._state_reader = _StateReader(
                 self.context, state_topic, self.get_parameter('servo_trajectory_topic').value,
-                self._on_servo_state)
+                self._on_servo_state, self.settings.joint_names,
+                int(round(self.settings.servo_period * NANOSECONDS)))
         self.create_subscription(JointTrajectory, '~/joint_waypoints', self._on_joints, 10)
         self.create_service(Trigger, '~/replan', self._on_replan,
                             callback_group=ReentrantCallbackGroup())
@@ -425,7 +430,7 @@ class PlannerNode(Node):
                 return earliest, None
             self._state_reader.read(lambda: self._servo_state is not None and bool(
                 np.any(np.abs(self._servo_state.velocities) > SERVO_STATE_SNAP)))
-            executing = self._state_reader.command_at(settings.joint_names, earliest)
+            executing = self._state_reader.command_from(earliest)
             if executing is not None:
                 stamp, *state = executing
                 return stamp, MotionState(*state)

@@ -42,6 +42,19 @@ class SampledTrajectory:
     def end_ns(self) -> int:
         return self.stamp_ns + (self.positions.shape[0] - 1) * self.period_ns
 
+    def first_step_from(self, time_ns):
+        """
+        Return the first sample at or after ``time_ns``.
+
+        As (stamp_ns, position, velocity, acceleration); None when the trajectory has ended
+        by then.
+        """
+        index = max(-(-(time_ns - self.stamp_ns) // self.period_ns), 0)
+        if index >= self.positions.shape[0]:
+            return None
+        return (self.stamp_ns + index * self.period_ns, self.positions[index],
+                self.velocities[index], self.accelerations[index])
+
     def command(self, time_ns):
         """Return (position, velocity, acceleration) at ``time_ns``; at rest after the end."""
         index = int(round((time_ns - self.stamp_ns) / self.period_ns))

@@ -458,6 +458,15 @@ def _feasible_start(model):
     return None
 
 
+def scaled_feasible_time(problem: Problem, shape) -> float:
+    """
+    Return the smallest T (s) at which intervals ``T * shape`` meet every limit.
+
+    ``shape`` sums to 1; found by time scaling, exact for rest-to-rest problems.
+    """
+    return float(_scaled_minimum_time(IntervalModel(problem), np.asarray(shape, dtype=float)))
+
+
 def _scaled_minimum_time(model, shape):
     """Smallest T at which ``shape`` (summing to 1) meets every limit, by time scaling."""
     ratios = exact_peaks(model.spline(shape), model.problem.limits).ratios.max(axis=1)
