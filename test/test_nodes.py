@@ -159,6 +159,7 @@ def test_anchored_timing_keeps_via_points_on_their_nominal_times(nodes):
     """Take nominal times from time_from_start and from Path stamps, tolerance 0."""
     from jerk_planner.demo import path_request, timed_joint_request
     names = [f'leg_{i}' for i in range(1, 7)]
+    _wait_until_executed(nodes, nodes.client.plans[-1])
     _set_parameters(nodes, timing='anchored', retiming_tolerance=0.0)
     try:
         held = np.array(nodes.client.plans[-1].points[-1].positions)
@@ -261,6 +262,12 @@ def test_solver_time_budget_publishes_only_verified_plans(nodes):
     from std_srvs.srv import Trigger
     client = nodes.client.node.create_client(Trigger, '/jerk_planner/replan')
     assert client.wait_for_service(timeout_sec=WAIT)
+    # Replan repeats the last request from the current state, so give it one that is
+    # still under way (a request whose target is reached has nothing left to plan).
+    names = [f'leg_{i}' for i in range(1, 7)]
+    held = np.array(nodes.client.plans[-1].points[-1].positions)
+    _send(nodes, nodes.client.joints, joint_request(names, (held + 0.005)[None, :], 3.0),
+          len(nodes.client.plans))
     plans = len(nodes.client.plans)
     _set_parameters(nodes, solver_time_budget=1e-9)
     try:
@@ -274,8 +281,10 @@ def test_solver_time_budget_publishes_only_verified_plans(nodes):
     else:
         assert 'deadline' in response.message
         assert len(nodes.client.plans) == plans
+    plans = len(nodes.client.plans)
     response = _call(nodes, client, Trigger.Request())
     assert response.success and 'deadline' not in response.message
+    nodes.client.wait(lambda: len(nodes.client.plans) > plans, WAIT, 'the replanned plan')
 
 
 def test_bad_request_is_rejected_and_the_last_plan_stays(nodes):
