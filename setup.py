@@ -28,8 +28,9 @@ setup(
         ('share/' + package_name + '/config', glob('config/*.yaml')),
     ],
     python_requires='>=3.10',
-    install_requires=['numpy', 'scipy', 'mcap', 'mcap-ros2-support', 'rosbags', 'pyyaml',
-                      'matplotlib', 'setuptools'],
+    # casadi ships IPOPT (with MUMPS) for the full-space solver of long paths.
+    install_requires=['numpy', 'scipy', 'casadi', 'mcap', 'mcap-ros2-support', 'rosbags',
+                      'pyyaml', 'matplotlib', 'setuptools'],
     extras_require={
         # The ROS 2 Jazzy wheels, for machines without a ROS install. On a ROS install,
         # rclpy and the messages come from there: do not install this extra.

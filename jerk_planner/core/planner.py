@@ -37,6 +37,7 @@ import time
 
 import numpy as np
 
+from . import full_space
 from .constraints import exact_peaks, limit_ratio_jacobian, limit_ratios, Peaks
 from .objective import jerk_integral, jerk_integral_gradient
 from .problem import LIMIT_NAMES, Mode, Problem
@@ -412,6 +413,37 @@ def _solve_jerk_at_time(model, duration, h0, options):
         h0 / scale, options)
 
 
+def _uses_full_space(problem: Problem, options: SolverOptions) -> bool:
+    """Whether a fixed-time solve goes to :mod:`.full_space` (see ``SolverOptions``)."""
+    if options.finite_differences or _is_anchored(problem):
+        return False
+    if options.formulation == 'auto':
+        return (problem.interval_count >= full_space.FULL_SPACE_MIN_INTERVALS
+                and full_space.available())
+    return options.formulation == 'full_space'
+
+
+def _solve_jerk_at_time_any(model, duration, h0, options):
+    """
+    Phase: the jerk optimum at fixed time, in full space or reduced (``SolverOptions``).
+
+    A full-space run that ends neither converged nor locally infeasible (an iteration cap,
+    a numerical failure) is followed by the reduced solver from the same start.
+    """
+    problem = model.problem
+    if not _uses_full_space(problem, options):
+        return _solve_jerk_at_time(model, duration, h0, options)
+    result = full_space.solve_full_space(
+        problem, model.spline(h0), SOLVER_MARGIN, max_iterations=options.max_iterations * 5,
+        deadline=options.deadline)
+    converged = SqpResult(result.intervals / duration, result.converged, result.iterations,
+                          f'IPOPT: {result.message}')
+    if result.converged or result.message in full_space.FINAL_FAILURES or options.out_of_time:
+        return converged
+    logger.info('full-space solve ended with %s; solving reduced', result.message)
+    return _solve_jerk_at_time(model, duration, h0, options)
+
+
 def _solve_minimax_ratio(model, duration, h0, options):
     """Phase: the smallest achievable largest ratio of peak to limit at fixed total time."""
     problem = model.problem
@@ -748,7 +780,7 @@ def _plan(problem: Problem, initial_intervals, options: SolverOptions) -> Plan:
             h0 = h0 * duration / h0.sum()
         h0 = np.maximum(h0, problem.min_interval)
         h0 *= duration / h0.sum()
-        result = _solve_jerk_at_time(model, duration, h0, options)
+        result = _solve_jerk_at_time_any(model, duration, h0, options)
         h = result.x * duration
         if not (np.all(np.isfinite(h)) and np.all(h >= problem.min_interval * (1 - 1e-6))
                 and abs(h.sum() - duration) <= 1e-6 * duration):

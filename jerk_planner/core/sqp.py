@@ -59,6 +59,9 @@ class IntervalModel:
             self._sensitivity = spline_sensitivity(self._spline, self.problem.boundary)
 
 
+FORMULATIONS = ('auto', 'reduced', 'full_space')
+
+
 @dataclass(frozen=True)
 class SolverOptions:
     """
@@ -82,6 +85,11 @@ class SolverOptions:
         A ``time.perf_counter()`` reading after which every SLSQP run stops at its latest
         iterate (and a run that starts later returns its start at once); the planner then
         verifies that iterate like any other, so a late answer is never an unverified one.
+    formulation : str
+        How a free ``fixed_time`` problem is solved: ``'reduced'`` (SLSQP over h, the rest
+        of this module), ``'full_space'`` (IPOPT over h and the knot states,
+        :mod:`.full_space`), or ``'auto'``: full space from
+        :data:`.full_space.FULL_SPACE_MIN_INTERVALS` intervals on, when casadi is installed.
 
     """
 
@@ -91,6 +99,12 @@ class SolverOptions:
     activation_rounds: int = 8
     diagnose_infeasible: bool = True
     deadline: float | None = None
+    formulation: str = 'auto'
+
+    def __post_init__(self):
+        if self.formulation not in FORMULATIONS:
+            raise ValueError(f'formulation: expected one of {", ".join(FORMULATIONS)}, '
+                             f'got {self.formulation!r}')
 
     def within(self, seconds: float) -> SolverOptions:
         """Return these options with a deadline ``seconds`` from now (or the earlier one)."""

@@ -1,0 +1,226 @@
+# Copyright 2026 jerk_planner developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The fixed-time problem (paper Eq. 13-19) in full space, for a sparse interior-point solver.
+
+The reduced formulation of :mod:`.planner` has only the intervals h as variables, and every
+limit row depends on every h through the spline solve (paper Eq. 4-8): SLSQP's dense
+subproblem then grows like K^3 in the number of via points. Here the knot states are
+variables too: per joint the position q_i, velocity v_i and acceleration A_i at every knot
+(the via points' positions and the end velocities and accelerations fixed by equal bounds;
+the virtual positions, paper Eq. 5, and the interior states free). The spline is then the
+pair of local equations of each interval (paper Eq. 2-3 integrated over h_i),
+
+    q_{i+1} = q_i + v_i h_i + h_i^2 (2 A_i + A_{i+1}) / 6,
+    v_{i+1} = v_i + h_i (A_i + A_{i+1}) / 2,
+
+and every limit is local as well: the acceleration bound (Eq. 18) and the velocity bound at
+the knots (Eq. 16) are bounds on variables, the jerk bound (Eq. 19) is linear,
+|A_{i+1} - A_i| <= JC h_i, and the interior velocity extremum (Eq. 17) depends on one
+interval. So are the objective terms (A_{i+1} - A_i)^2 / h_i (Eq. 15). Every Jacobian and
+Hessian is banded, and IPOPT (shipped in the casadi wheel, with MUMPS) solves the problem
+in a time that grows about linearly with K.
+
+It is the same problem as the reduced one: for given h the equations have exactly the
+spline of :func:`.spline.solve_spline` as their solution. The planner solves the spline
+again from the returned h and verifies it like any other.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+import functools
+import time
+
+import numpy as np
+
+from .problem import Problem
+from .spline import KnotSpline
+
+#: Interval count from which ``plan`` uses this formulation by default (measured in
+#: ``make bench``: below it the reduced SLSQP is faster).
+FULL_SPACE_MIN_INTERVALS = 40
+#: IPOPT outcomes after which the reduced solver would not do better.
+FINAL_FAILURES = ('Infeasible_Problem_Detected', 'Maximum_WallTime_Exceeded')
+
+
+def available() -> bool:
+    """Whether casadi (and with it IPOPT) can be imported."""
+    try:
+        import casadi  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+@dataclass(frozen=True)
+class FullSpaceResult:
+    """IPOPT's outcome: the intervals (s), whether it converged, iterations, its status."""
+
+    intervals: np.ndarray
+    converged: bool
+    iterations: int
+    message: str
+
+
+@functools.lru_cache(maxsize=8)
+def _interval_function(joint_count: int):
+    """
+    Equations, objective term and limit ratios of one interval, as a casadi function.
+
+    Inputs: h (s), the scaled states (q, v, A) at both knots, their scales and the limits.
+    """
+    import casadi as ca
+    n = joint_count
+    h = ca.SX.sym('h')
+    start, end = ca.SX.sym('start', 3 * n), ca.SX.sym('end', 3 * n)
+    scale = ca.SX.sym('scale', 3 * n)
+    velocity_limit, jerk_limit = ca.SX.sym('velocity_limit', n), ca.SX.sym('jerk_limit', n)
+    q0, v0, a0 = (start[k * n:(k + 1) * n] * scale[k * n:(k + 1) * n] for k in range(3))
+    q1, v1, a1 = (end[k * n:(k + 1) * n] * scale[k * n:(k + 1) * n] for k in range(3))
+    step = a1 - a0
+    equations = ca.vertcat(
+        (q1 - q0 - v0 * h - h**2 * (2 * a0 + a1) / 6) / scale[:n],
+        (v1 - v0 - h * (a0 + a1) / 2) / scale[n:2 * n])
+    # Stationary point of the velocity (Eq. 17): A(t*) = 0, clipped to the interval.
+    offset = ca.fmin(ca.fmax(ca.if_else(step != 0, -a0 * h / step, 0), 0), h)
+    extremum = v0 + a0 * offset + step * offset**2 / (2 * h)
+    ratios = ca.vertcat(step / (h * jerk_limit), extremum / velocity_limit)
+    return ca.Function('interval', [h, start, end, scale, velocity_limit, jerk_limit],
+                       [equations, ca.sumsqr(step) / h, ratios])
+
+
+def _build_solver(interval_count: int, joint_count: int, max_iterations: int,
+                  tolerance: float, wall_time: float = 1e20):
+    """
+    Build the IPOPT solver for one problem size; its data come as parameters.
+
+    Parameters p: the state scales (3N), the velocity and jerk limits (N each) and the
+    objective's reference value. ``wall_time`` is IPOPT's ``max_wall_time`` (s).
+    """
+    import casadi as ca
+    n = joint_count
+    knots = interval_count + 1
+    x = ca.MX.sym('x', interval_count + 3 * n * knots)
+    p = ca.MX.sym('p', 5 * n + 1)
+    h = x[:interval_count].T
+    states = ca.reshape(x[interval_count:], 3 * n, knots)
+    scale, velocity_limit, jerk_limit = p[:3 * n], p[3 * n:4 * n], p[4 * n:5 * n]
+    mapped = _interval_function(n).map(interval_count, 'serial')
+    equations, terms, ratios = mapped(h, states[:, :-1], states[:, 1:], scale,
+                                      velocity_limit, jerk_limit)
+    nlp = {'x': x, 'p': p, 'f': ca.sum2(terms) / p[-1],
+           'g': ca.vertcat(ca.sum2(h), ca.vec(equations), ca.vec(ratios))}
+    options = {'print_time': False, 'ipopt.print_level': 0, 'ipopt.sb': 'yes',
+               'ipopt.max_iter': max_iterations, 'ipopt.tol': tolerance,
+               'ipopt.max_wall_time': wall_time}
+    return ca.nlpsol('jerk_full_space', 'ipopt', nlp, options)
+
+
+#: Solvers without a wall-time limit, by problem size: repeated plans of one size build once.
+_cached_solver = functools.lru_cache(maxsize=8)(_build_solver)
+
+
+def _state_scales(problem: Problem, duration: float):
+    """Per-joint scales of q, v, A: VC T/K, VC and WC (units, units/s, units/s^2)."""
+    limits = problem.limits
+    step = duration / problem.interval_count
+    return np.concatenate([limits.velocity * step, limits.velocity, limits.acceleration])
+
+
+def _state_bounds(problem: Problem, spline_margin: float):
+    """
+    Lower and upper bounds of the knot states, shape (3N, n) each, unscaled.
+
+    Real via points and the end velocities and accelerations are fixed; interior
+    accelerations and velocities are bounded by their limits (Eq. 16, 18) shrunk by the
+    margin; the virtual positions are free.
+    """
+    waypoints, boundary, limits = problem.waypoints, problem.boundary, problem.limits
+    n, knots = problem.joint_count, problem.knot_count
+    lower = np.empty((3 * n, knots))
+    upper = np.empty((3 * n, knots))
+    positions = np.vstack([waypoints[:1], np.full(n, np.nan), waypoints[1:-1],
+                           np.full(n, np.nan), waypoints[-1:]]).T
+    free = np.isnan(positions)
+    lower[:n] = np.where(free, -np.inf, positions)
+    upper[:n] = np.where(free, np.inf, positions)
+    shrink = 1 - spline_margin
+    for row, limit, start, end in ((1, limits.velocity, boundary.start_velocity,
+                                    boundary.end_velocity),
+                                   (2, limits.acceleration, boundary.start_acceleration,
+                                    boundary.end_acceleration)):
+        block = slice(row * n, (row + 1) * n)
+        lower[block] = -shrink * limit[:, None]
+        upper[block] = shrink * limit[:, None]
+        lower[block, 0] = upper[block, 0] = start
+        lower[block, -1] = upper[block, -1] = end
+    return lower, upper
+
+
+def solve_full_space(problem: Problem, start: KnotSpline, margin: float,
+                     max_iterations: int = 3000, tolerance: float = 1e-10,
+                     deadline: float | None = None) -> FullSpaceResult:
+    """
+    Minimise the jerk integral at T = sum of the start's intervals (paper Eq. 13-19).
+
+    Parameters
+    ----------
+    problem : Problem
+        A ``fixed_time`` problem without anchoring.
+    start : KnotSpline
+        The starting point (any intervals summing to T, their spline).
+    margin : float
+        Every limit is aimed at (1 - margin) of itself, as in the reduced solver.
+    max_iterations, tolerance : int, float
+        IPOPT's ``max_iter`` and ``tol``.
+    deadline : float or None
+        ``time.perf_counter()`` reading; the time left becomes IPOPT's ``max_wall_time``
+        (a solver built for this call, not cached).
+
+    """
+    duration = start.duration
+    n, count = problem.joint_count, problem.interval_count
+    scale = _state_scales(problem, duration)
+    states = np.vstack([start.positions.T, start.velocities.T, start.accelerations.T])
+    lower, upper = _state_bounds(problem, margin)
+    states = np.clip(states, lower, upper)
+    reference = max(float(np.sum(np.diff(start.accelerations, axis=0)**2
+                                 / start.intervals[:, None])), 1e-300)
+    parameters = np.concatenate([scale, problem.limits.velocity, problem.limits.jerk,
+                                 [reference]])
+    if deadline is None:
+        solver = _cached_solver(count, n, max_iterations, tolerance)
+    else:
+        remaining = deadline - time.perf_counter()
+        if remaining <= 0:
+            return FullSpaceResult(start.intervals, False, 0, 'stopped at the deadline')
+        solver = _build_solver(count, n, max_iterations, tolerance, remaining)
+    scaled = scale[:, None]
+    rows = 2 * n * count
+    shrink = 1 - margin
+    arguments = {
+        'x0': np.concatenate([start.intervals, (states / scaled).ravel(order='F')]),
+        'p': parameters,
+        'lbx': np.concatenate([np.full(count, problem.min_interval),
+                               (lower / scaled).ravel(order='F')]),
+        'ubx': np.concatenate([np.full(count, np.inf), (upper / scaled).ravel(order='F')]),
+        'lbg': np.concatenate([[duration], np.zeros(rows), np.full(rows, -shrink)]),
+        'ubg': np.concatenate([[duration], np.zeros(rows), np.full(rows, shrink)]),
+    }
+    result = solver(**arguments)
+    stats = solver.stats()
+    intervals = np.asarray(result['x'][:count]).ravel()
+    return FullSpaceResult(intervals, bool(stats['success']), int(stats['iter_count']),
+                           str(stats['return_status']))

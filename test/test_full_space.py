@@ -1,0 +1,122 @@
+# Copyright 2026 jerk_planner developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The full-space IPOPT formulation solves the same problem as the reduced SLSQP (#6)."""
+import dataclasses
+
+from jerk_planner.core import full_space
+from jerk_planner.core.constraints import exact_peaks, interior_velocity_extrema
+from jerk_planner.core.planner import (_uses_full_space, evaluate, plan, PlanStatus,
+                                       proportional_intervals, scaled_feasible_time,
+                                       SOLVER_MARGIN)
+from jerk_planner.core.problem import Boundary, Limits, Problem
+from jerk_planner.core.spline import solve_spline
+from jerk_planner.core.sqp import SolverOptions
+import numpy as np
+import pytest
+from test_planner import assert_within_limits_on_samples
+
+REDUCED = SolverOptions(formulation='reduced')
+FULL_SPACE = SolverOptions(formulation='full_space')
+
+
+def smooth_problem(point_count, time_factor, seed=0, boundary=None, limits=(1.0, 2.0, 5.0)):
+    """Random-walk via points at ``time_factor`` x the proportional shape's feasible time."""
+    rng = np.random.default_rng(seed)
+    waypoints = np.cumsum(rng.normal(scale=0.2, size=(point_count, 6)), axis=0)
+    limits = Limits(*(np.full(6, limit) for limit in limits))
+    problem = Problem(waypoints, limits, execution_time=1.0, boundary=boundary)
+    duration = scaled_feasible_time(problem, proportional_intervals(problem))
+    return dataclasses.replace(problem, execution_time=time_factor * duration)
+
+
+def full_space_plan(problem):
+    """Return the full-space answer, evaluated (``plan`` falls back to SLSQP on a failure)."""
+    start = proportional_intervals(problem, problem.execution_time)
+    solved = full_space.solve_full_space(problem, solve_spline(
+        problem.waypoints, start, problem.boundary), SOLVER_MARGIN)
+    assert solved.converged, solved.message
+    return evaluate(problem, solved.intervals)
+
+
+@pytest.mark.parametrize('point_count, time_factor, at_rest', [
+    (4, 0.8, True), (12, 0.75, True), (12, 0.9, False), (45, 0.8, True), (45, 1.5, False)])
+def test_both_formulations_reach_the_same_objective_within_the_limits(
+        point_count, time_factor, at_rest):
+    boundary = None if at_rest else Boundary(np.full(6, 0.3), np.full(6, -0.5),
+                                             np.full(6, -0.2), np.zeros(6))
+    problem = smooth_problem(point_count, time_factor, boundary=boundary)
+    reduced = plan(problem, options=REDUCED)
+    full = full_space_plan(problem)
+    assert reduced.status is PlanStatus.OK and full.status is PlanStatus.OK
+    assert full.objective == pytest.approx(reduced.objective, rel=1e-6)
+    assert_within_limits_on_samples(full)
+    np.testing.assert_allclose(full.spline.velocities[[0, -1]],
+                               reduced.spline.velocities[[0, -1]], atol=1e-9)
+
+
+def test_the_cases_with_active_limits_hold_them_exactly():
+    """Where a limit is active, it is met to the solver margin, not by luck."""
+    problem = smooth_problem(4, 0.8)
+    full = full_space_plan(problem)
+    assert full.feasible
+    worst = exact_peaks(full.spline, problem.limits).ratios.max(axis=1)
+    np.testing.assert_allclose(worst[1:], 1, atol=1e-6)
+
+
+def test_a_velocity_limit_reached_inside_an_interval_holds_there():
+    """The velocity extremum between knots (Eq. 17) is a constraint of its own."""
+    problem = smooth_problem(6, 0.9, seed=1, limits=(0.3, 20.0, 200.0))
+    reduced = plan(problem, options=REDUCED)
+    full = full_space_plan(problem)
+    assert full.feasible
+    assert full.objective == pytest.approx(reduced.objective, rel=1e-6)
+    inside = np.abs(interior_velocity_extrema(full.spline)).max(axis=0) / 0.3
+    at_knots = np.abs(full.spline.velocities).max(axis=0) / 0.3
+    assert inside.max() == pytest.approx(1, abs=1e-6) and at_knots.max() < 0.9
+    assert_within_limits_on_samples(full)
+
+
+def test_plan_in_full_space_matches_its_own_solver():
+    problem = smooth_problem(45, 0.8)
+    result = plan(problem, options=FULL_SPACE)
+    assert result.feasible
+    assert result.objective == pytest.approx(full_space_plan(problem).objective, rel=1e-9)
+
+
+def test_auto_uses_full_space_for_long_free_paths_only():
+    short, long = smooth_problem(10, 1.5), smooth_problem(60, 1.5)
+    assert not _uses_full_space(short, SolverOptions())
+    assert _uses_full_space(long, SolverOptions()) is full_space.available()
+    assert not _uses_full_space(long, SolverOptions(finite_differences=True))
+    assert not _uses_full_space(long, REDUCED)
+
+
+def test_past_its_deadline_the_start_is_returned_and_verified():
+    problem = smooth_problem(45, 1.5)
+    stopped = plan(problem, options=FULL_SPACE.within(0.0))
+    assert stopped.feasible
+    assert_within_limits_on_samples(stopped)
+    assert stopped.objective >= plan(problem, options=FULL_SPACE).objective
+
+
+def test_an_infeasible_time_is_reported_with_its_limit():
+    result = plan(smooth_problem(4, 0.4), options=FULL_SPACE)
+    assert result.status is PlanStatus.INFEASIBLE
+    assert 'limit' in result.message and 'minimum feasible T' in result.message
+
+
+def test_an_unknown_formulation_names_the_field():
+    with pytest.raises(ValueError, match='formulation'):
+        SolverOptions(formulation='dense')
