@@ -87,26 +87,43 @@ def solver_rows(repeats: int):
     return rows
 
 
-SCALE = (100, 300, 1000)
-#: Above this many via points the finite-difference baseline would take over a minute.
-BASELINE_MAX_POINTS = 30
-#: Above this many via points the default solver is not run.
-OURS_MAX_POINTS = 300
+SCALE = (30, 100, 300, 1000)
+#: Above this many via points the reduced SLSQP (K^3) would take over a minute.
+REDUCED_MAX_POINTS = 300
 
 
-def scale_rows():
-    """Time the default solver on long random paths; where it is not run, say why."""
+def scale_rows(repeats: int = 3):
+    """
+    The default solver (full space from 40 intervals) against the reduced SLSQP on long paths.
+
+    The default solver's first call at a size builds its IPOPT solver (cold); the median
+    of the later calls reuses it (warm). The reduced SLSQP runs once, where it fits in a
+    minute. The growth exponent is log(t_K / t_prev) / log(K / K_prev) of the cold times.
+    """
     rows = []
     for k in SCALE:
-        row = {'problem': f'random K={k}', 'via_points': k}
-        if k > OURS_MAX_POINTS:
-            row['note'] = f'not run: growth from K={OURS_MAX_POINTS} puts it over 10 minutes'
+        problem = smooth_problem(k, minimum_time=False)
+        started = time.perf_counter()
+        cold = plan(problem)
+        cold_s = time.perf_counter() - started
+        warm_s, _ = _median_time(lambda: plan(problem), repeats)
+        row = {'problem': f'random K={k}', 'via_points': k, 'T_s': problem.execution_time,
+               'ours_cold_s': cold_s, 'ours_warm_s': warm_s, 'ours_objective': cold.objective,
+               'ours_status': cold.status.value,
+               'ours_within_limits_on_samples': cold.feasible}
+        if rows:
+            previous = rows[-1]
+            row['growth_exponent'] = float(np.log(cold_s / previous['ours_cold_s'])
+                                           / np.log(k / previous['via_points']))
+        if k <= REDUCED_MAX_POINTS:
+            reduced_s, reduced = _median_time(
+                lambda: plan(problem, options=SolverOptions(formulation='reduced')), 1)
+            row.update(reduced_s=reduced_s, reduced_objective=reduced.objective,
+                       reduced_status=reduced.status.value,
+                       relative_difference=(cold.objective - reduced.objective)
+                       / reduced.objective)
         else:
-            problem = smooth_problem(k, minimum_time=False)
-            elapsed, result = _median_time(lambda: plan(problem), 1)
-            row.update(ours_s=elapsed, ours_objective=result.objective,
-                       ours_status=result.status.value,
-                       note='finite differences not run: over a minute')
+            row['note'] = 'reduced SLSQP not run: about 15 minutes at its K^3 growth'
         rows.append(row)
     return rows
 
@@ -201,7 +218,7 @@ def _latency_rows(requests: int, arguments):
     os.environ.update(env)
     planner = start_node('planner_node', ['--params-file', str(params), '-p', "state_topic:=''",
                                           *arguments], env, work / 'planner.log')
-    client = Client()
+    client = Client(decode_plans=False)
     from trajectory_msgs.msg import JointTrajectory
     from .planner_node import LATCHED
     arrivals = []
@@ -220,13 +237,11 @@ def _latency_rows(requests: int, arguments):
                 roll = amplitude * np.sin(np.linspace(0, np.pi / 2, count + 1)[1:])
                 quaternions = Rotation.from_euler('x', roll[:, None]).as_quat()
                 positions = np.tile(geometry.home_position, (count, 1))
-                plans, answers = len(client.plans), len(client.planner_messages)
-                received = len(arrivals)
+                answers, received = len(client.planner_messages), len(arrivals)
                 started = time.perf_counter()
                 client.poses.publish(pose_request(positions, quaternions))
                 client.wait(lambda: len(arrivals) > received, 60.0, 'a plan')
                 latencies.append(arrivals[-1] - started)
-                client.wait(lambda: len(client.plans) > plans, 60.0, 'the decoded plan')
                 client.wait(lambda: len(client.planner_messages) > answers, 60.0,
                             "the plan's diagnostics")
             rows.append({'poses': count, 'requests': requests,
@@ -286,11 +301,17 @@ def main(argv=None):
                   f"{r['ours_objective']:.6g}", f"{r['finite_difference_objective']:.6g}",
                   f"{r['ours_status']} / {r['finite_difference_status']}"] for r in rows]))
     scale = scale_rows()
-    print('\nLong paths (default solver)')
-    print(table(['problem', 'ours [s]', 'objective', 'status', 'note'],
-                [[r['problem'], f"{r['ours_s']:.2f}" if 'ours_s' in r else '-',
-                  f"{r['ours_objective']:.6g}" if 'ours_s' in r else '-',
-                  r.get('ours_status', '-'), r['note']] for r in scale]))
+    print('\nLong paths: default solver (full space, IPOPT) vs reduced SLSQP, same problems '
+          '(finite differences not run: over a minute beyond K=30)')
+    print(table(['problem', 'ours cold [s]', 'ours warm [s]', 'growth K^x', 'reduced [s]',
+                 'reduced / ours cold', 'objective ours', 'relative difference', 'status'],
+                [[r['problem'], f"{r['ours_cold_s']:.3f}", f"{r['ours_warm_s']:.3f}",
+                  f"{r['growth_exponent']:.2f}" if 'growth_exponent' in r else '-',
+                  f"{r['reduced_s']:.2f}" if 'reduced_s' in r else r['note'],
+                  f"{r['reduced_s'] / r['ours_cold_s']:.1f}x" if 'reduced_s' in r else '-',
+                  f"{r['ours_objective']:.9g}",
+                  f"{r['relative_difference']:.1e}" if 'reduced_s' in r else '-',
+                  r['ours_status']] for r in scale]))
     quality = quality_rows()
     print('\nQuality at the same execution time T (1 ms samples)')
     print(table(['problem', 'T [s]', 'method', '∫ jerk²', 'peak jerk / limit',

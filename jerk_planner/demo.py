@@ -38,9 +38,14 @@ class DemoError(Exception):
 
 
 class Client:
-    """The demo's own node: publishes requests, follows the servo's status."""
+    """
+    The demo's own node: publishes requests, follows the servo's status.
 
-    def __init__(self):
+    With ``decode_plans`` it also keeps every plan as a message object (decoding a 4,000
+    point plan takes tens of ms in rclpy; a latency measurement must not wait behind it).
+    """
+
+    def __init__(self, decode_plans=True):
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
         from geometry_msgs.msg import PoseArray
@@ -63,8 +68,9 @@ class Client:
         every_plan = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_LAST,
                                 reliability=ReliabilityPolicy.RELIABLE,
                                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.node.create_subscription(JointTrajectory, '/jerk_planner/joint_trajectory',
-                                      lambda m: self.plans.append(m), every_plan)
+        if decode_plans:
+            self.node.create_subscription(JointTrajectory, '/jerk_planner/joint_trajectory',
+                                          lambda m: self.plans.append(m), every_plan)
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 50)
 
     def _on_diagnostics(self, message):

@@ -28,7 +28,7 @@ first, so parameter and replan services stay responsive.
 
 import array
 from concurrent.futures import Future
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 import sys
 import threading
 import time
@@ -106,6 +106,7 @@ class _Request:
     cycle: float = 0.0
     times: np.ndarray | None = None
     stream: _StreamWindow | None = None
+    received: float = field(default_factory=time.monotonic)
 
 
 @dataclass
@@ -532,7 +533,9 @@ class PlannerNode(Node):
         ratios = result.peaks.ratios.max(axis=1)
         summary = (f'T={result.execution_time:.6g} s, objective {result.objective:.6g}, '
                    f'peak ratios v {ratios[0]:.3f} a {ratios[1]:.3f} j {ratios[2]:.3f}')
-        self.get_logger().info(f'published ({request.source}): {summary}')
+        self.get_logger().info(
+            f'published ({request.source}) {(time.monotonic() - request.received) * 1e3:.1f} ms '
+            f'after the request arrived (solved in {result.solve_time_s * 1e3:.1f} ms): {summary}')
         return True, summary
 
     def _messages(self, result, stamp, settings):
