@@ -94,7 +94,7 @@ REDUCED_MAX_POINTS = 300
 
 def scale_rows(repeats: int = 3):
     """
-    The default solver (full space from 40 intervals) against the reduced SLSQP on long paths.
+    Time the default solver (full space from 40 intervals) against the reduced SLSQP.
 
     The default solver's first call at a size builds its IPOPT solver (cold); the median
     of the later calls reuses it (warm). The reduced SLSQP runs once, where it fits in a
