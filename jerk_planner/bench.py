@@ -39,24 +39,26 @@ from .resources import config_path
 
 
 def smooth_problem(point_count: int, joint_count: int = 6, seed: int = 0,
-                   minimum_time: bool = True) -> Problem:
+                   minimum_time: bool = True, time_factor: float = 1.5,
+                   limits=(1.0, 2.0, 5.0), boundary=None) -> Problem:
     """
-    Random smooth via points (a random walk in each joint) at 1.5 x a feasible time.
+    Random smooth via points (a random walk in each joint) at ``time_factor`` x a feasible T.
 
     That time is the minimum feasible T, or, with ``minimum_time`` False (long paths,
     where the minimum-time solve itself takes minutes), the T at which the intervals of
     paper Eq. 20 meet every limit by time scaling (a feasible start for the solver).
+    ``limits`` are the velocity, acceleration and jerk limit of every joint.
     """
     rng = np.random.default_rng(seed)
     waypoints = np.cumsum(rng.normal(scale=0.2, size=(point_count, joint_count)), axis=0)
-    limits = Limits(np.full(joint_count, 1.0), np.full(joint_count, 2.0),
-                    np.full(joint_count, 5.0))
-    problem = Problem(waypoints, limits, mode=Mode.MIN_TIME)
+    limits = Limits(*(np.full(joint_count, limit) for limit in limits))
+    problem = Problem(waypoints, limits, mode=Mode.MIN_TIME, boundary=boundary)
     if minimum_time:
         duration = minimum_feasible_time(problem)
     else:
         duration = scaled_feasible_time(problem, proportional_intervals(problem))
-    return dataclasses.replace(problem, mode=Mode.FIXED_TIME, execution_time=1.5 * duration)
+    return dataclasses.replace(problem, mode=Mode.FIXED_TIME,
+                               execution_time=time_factor * duration)
 
 
 def _median_time(function, repeats):

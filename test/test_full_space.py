@@ -13,14 +13,14 @@
 # limitations under the License.
 
 """The full-space IPOPT formulation solves the same problem as the reduced SLSQP (#6)."""
-import dataclasses
+import time
 
+from jerk_planner import bench
 from jerk_planner.core import full_space
 from jerk_planner.core.constraints import exact_peaks, interior_velocity_extrema
 from jerk_planner.core.planner import (_uses_full_space, evaluate, plan, PlanStatus,
-                                       proportional_intervals, scaled_feasible_time,
-                                       SOLVER_MARGIN)
-from jerk_planner.core.problem import Boundary, Limits, Problem
+                                       proportional_intervals, SOLVER_MARGIN)
+from jerk_planner.core.problem import Boundary
 from jerk_planner.core.spline import solve_spline
 from jerk_planner.core.sqp import SolverOptions
 import numpy as np
@@ -31,14 +31,10 @@ REDUCED = SolverOptions(formulation='reduced')
 FULL_SPACE = SolverOptions(formulation='full_space')
 
 
-def smooth_problem(point_count, time_factor, seed=0, boundary=None, limits=(1.0, 2.0, 5.0)):
-    """Random-walk via points at ``time_factor`` x the proportional shape's feasible time."""
-    rng = np.random.default_rng(seed)
-    waypoints = np.cumsum(rng.normal(scale=0.2, size=(point_count, 6)), axis=0)
-    limits = Limits(*(np.full(6, limit) for limit in limits))
-    problem = Problem(waypoints, limits, execution_time=1.0, boundary=boundary)
-    duration = scaled_feasible_time(problem, proportional_intervals(problem))
-    return dataclasses.replace(problem, execution_time=time_factor * duration)
+def smooth_problem(point_count, time_factor, **kwargs):
+    """Random smooth via points at ``time_factor`` x the Eq. 20 shape's feasible time."""
+    return bench.smooth_problem(point_count, minimum_time=False, time_factor=time_factor,
+                                **kwargs)
 
 
 def full_space_plan(problem):
@@ -109,6 +105,21 @@ def test_past_its_deadline_the_start_is_returned_and_verified():
     assert stopped.feasible
     assert_within_limits_on_samples(stopped)
     assert stopped.objective >= plan(problem, options=FULL_SPACE).objective
+
+
+def test_a_deadline_during_the_solve_stops_ipopt_and_is_not_kept():
+    """The cached solver stops at a deadline passed during its run, and only that run."""
+    problem = smooth_problem(100, 0.8)
+    start = solve_spline(problem.waypoints,
+                         proportional_intervals(problem, problem.execution_time),
+                         problem.boundary)
+    unlimited = full_space.solve_full_space(problem, start, SOLVER_MARGIN)
+    stopped = full_space.solve_full_space(problem, start, SOLVER_MARGIN,
+                                          deadline=time.perf_counter() + 0.02)
+    assert stopped.message == 'User_Requested_Stop' and not stopped.converged
+    assert stopped.iterations < unlimited.iterations
+    again = full_space.solve_full_space(problem, start, SOLVER_MARGIN)
+    assert again.converged and again.iterations == unlimited.iterations
 
 
 def test_an_infeasible_time_is_reported_with_its_limit():

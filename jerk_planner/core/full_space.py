@@ -41,10 +41,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import functools
+import importlib.util
 import time
 
 import numpy as np
 
+from .objective import jerk_integral
 from .problem import Problem
 from .spline import KnotSpline
 
@@ -52,16 +54,12 @@ from .spline import KnotSpline
 #: ``make bench``: below it the reduced SLSQP is faster).
 FULL_SPACE_MIN_INTERVALS = 40
 #: IPOPT outcomes after which the reduced solver would not do better.
-FINAL_FAILURES = ('Infeasible_Problem_Detected', 'Maximum_WallTime_Exceeded')
+FINAL_FAILURES = ('Infeasible_Problem_Detected', 'User_Requested_Stop')
 
 
 def available() -> bool:
-    """Whether casadi (and with it IPOPT) can be imported."""
-    try:
-        import casadi  # noqa: F401
-    except ImportError:
-        return False
-    return True
+    """Whether casadi (and with it IPOPT) is installed."""
+    return importlib.util.find_spec('casadi') is not None
 
 
 @dataclass(frozen=True)
@@ -101,13 +99,14 @@ def _interval_function(joint_count: int):
                        [equations, ca.sumsqr(step) / h, ratios])
 
 
-def _build_solver(interval_count: int, joint_count: int, max_iterations: int,
-                  tolerance: float, wall_time: float = 1e20):
+@functools.lru_cache(maxsize=8)
+def _solver(interval_count: int, joint_count: int, max_iterations: int, tolerance: float):
     """
-    Build the IPOPT solver for one problem size; its data come as parameters.
+    Build the IPOPT solver for one problem size, once: its data come as parameters.
 
     Parameters p: the state scales (3N), the velocity and jerk limits (N each) and the
-    objective's reference value. ``wall_time`` is IPOPT's ``max_wall_time`` (s).
+    objective's reference value. Returns the solver and its deadline callback, whose
+    ``deadline`` attribute is set before each call.
     """
     import casadi as ca
     n = joint_count
@@ -120,16 +119,51 @@ def _build_solver(interval_count: int, joint_count: int, max_iterations: int,
     mapped = _interval_function(n).map(interval_count, 'serial')
     equations, terms, ratios = mapped(h, states[:, :-1], states[:, 1:], scale,
                                       velocity_limit, jerk_limit)
-    nlp = {'x': x, 'p': p, 'f': ca.sum2(terms) / p[-1],
-           'g': ca.vertcat(ca.sum2(h), ca.vec(equations), ca.vec(ratios))}
+    g = ca.vertcat(ca.sum2(h), ca.vec(equations), ca.vec(ratios))
+    deadline = _deadline_callback(x.numel(), g.numel())
     options = {'print_time': False, 'ipopt.print_level': 0, 'ipopt.sb': 'yes',
                'ipopt.max_iter': max_iterations, 'ipopt.tol': tolerance,
-               'ipopt.max_wall_time': wall_time}
-    return ca.nlpsol('jerk_full_space', 'ipopt', nlp, options)
+               'iteration_callback': deadline}
+    nlp = {'x': x, 'p': p, 'f': ca.sum2(terms) / p[-1], 'g': g}
+    return ca.nlpsol('jerk_full_space', 'ipopt', nlp, options), deadline
 
 
-#: Solvers without a wall-time limit, by problem size: repeated plans of one size build once.
-_cached_solver = functools.lru_cache(maxsize=8)(_build_solver)
+def _deadline_callback(variable_count: int, row_count: int):
+    """Return an IPOPT iteration callback that stops the solve past its ``deadline``."""
+    import casadi as ca
+
+    class Deadline(ca.Callback):
+        def __init__(self):
+            ca.Callback.__init__(self)
+            self.deadline = None
+            self.construct('deadline', {})
+
+        def get_n_in(self):
+            return ca.nlpsol_n_out()
+
+        def get_n_out(self):
+            return 1
+
+        def get_name_in(self, index):
+            return ca.nlpsol_out(index)
+
+        def get_name_out(self, index):
+            return 'stop'
+
+        def get_sparsity_in(self, index):
+            name = ca.nlpsol_out(index)
+            if name == 'f':
+                return ca.Sparsity.scalar()
+            if name in ('x', 'lam_x'):
+                return ca.Sparsity.dense(variable_count)
+            if name in ('g', 'lam_g'):
+                return ca.Sparsity.dense(row_count)
+            return ca.Sparsity(0, 0)
+
+        def eval(self, arguments):  # noqa: A003 (casadi.Callback calls it by this name)
+            return [int(self.deadline is not None and time.perf_counter() > self.deadline)]
+
+    return Deadline()
 
 
 def _state_scales(problem: Problem, duration: float):
@@ -186,8 +220,8 @@ def solve_full_space(problem: Problem, start: KnotSpline, margin: float,
     max_iterations, tolerance : int, float
         IPOPT's ``max_iter`` and ``tol``.
     deadline : float or None
-        ``time.perf_counter()`` reading; the time left becomes IPOPT's ``max_wall_time``
-        (a solver built for this call, not cached).
+        ``time.perf_counter()`` reading after which IPOPT stops at its current iterate
+        (``User_Requested_Stop``); a start already past it is returned at once.
 
     """
     duration = start.duration
@@ -196,17 +230,13 @@ def solve_full_space(problem: Problem, start: KnotSpline, margin: float,
     states = np.vstack([start.positions.T, start.velocities.T, start.accelerations.T])
     lower, upper = _state_bounds(problem, margin)
     states = np.clip(states, lower, upper)
-    reference = max(float(np.sum(np.diff(start.accelerations, axis=0)**2
-                                 / start.intervals[:, None])), 1e-300)
+    reference = max(jerk_integral(start), 1e-300)
     parameters = np.concatenate([scale, problem.limits.velocity, problem.limits.jerk,
                                  [reference]])
-    if deadline is None:
-        solver = _cached_solver(count, n, max_iterations, tolerance)
-    else:
-        remaining = deadline - time.perf_counter()
-        if remaining <= 0:
-            return FullSpaceResult(start.intervals, False, 0, 'stopped at the deadline')
-        solver = _build_solver(count, n, max_iterations, tolerance, remaining)
+    if deadline is not None and time.perf_counter() >= deadline:
+        return FullSpaceResult(start.intervals, False, 0, 'stopped at the deadline')
+    solver, stop = _solver(count, n, max_iterations, tolerance)
+    stop.deadline = deadline
     scaled = scale[:, None]
     rows = 2 * n * count
     shrink = 1 - margin

@@ -423,7 +423,7 @@ def _uses_full_space(problem: Problem, options: SolverOptions) -> bool:
     return options.formulation == 'full_space'
 
 
-def _solve_jerk_at_time_any(model, duration, h0, options):
+def _solve_fixed_time(model, duration, h0, options):
     """
     Phase: the jerk optimum at fixed time, in full space or reduced (``SolverOptions``).
 
@@ -434,12 +434,11 @@ def _solve_jerk_at_time_any(model, duration, h0, options):
     if not _uses_full_space(problem, options):
         return _solve_jerk_at_time(model, duration, h0, options)
     result = full_space.solve_full_space(
-        problem, model.spline(h0), SOLVER_MARGIN, max_iterations=options.max_iterations * 5,
+        problem, model.spline(h0), SOLVER_MARGIN, max_iterations=options.max_iterations,
         deadline=options.deadline)
-    converged = SqpResult(result.intervals / duration, result.converged, result.iterations,
-                          f'IPOPT: {result.message}')
     if result.converged or result.message in full_space.FINAL_FAILURES or options.out_of_time:
-        return converged
+        return SqpResult(result.intervals / duration, result.converged, result.iterations,
+                         f'IPOPT: {result.message}')
     logger.info('full-space solve ended with %s; solving reduced', result.message)
     return _solve_jerk_at_time(model, duration, h0, options)
 
@@ -780,7 +779,7 @@ def _plan(problem: Problem, initial_intervals, options: SolverOptions) -> Plan:
             h0 = h0 * duration / h0.sum()
         h0 = np.maximum(h0, problem.min_interval)
         h0 *= duration / h0.sum()
-        result = _solve_jerk_at_time_any(model, duration, h0, options)
+        result = _solve_fixed_time(model, duration, h0, options)
         h = result.x * duration
         if not (np.all(np.isfinite(h)) and np.all(h >= problem.min_interval * (1 - 1e-6))
                 and abs(h.sum() - duration) <= 1e-6 * duration):
