@@ -71,18 +71,28 @@ def _median_time(function, repeats):
 
 
 def solver_rows(repeats: int):
-    """Exact-gradient SLSQP against SLSQP with finite differences on the same model."""
+    """
+    The default solver against SLSQP with finite differences on the same model.
+
+    The reduced SLSQP with exact gradients (the default before the full-space solver) runs
+    beside them. The default's first call at a size builds its solver; the median is warm.
+    """
     problems = [('Case A', load_problem(config_path('gasparetto_6dof.yaml')))]
     problems += [(f'random K={k}', smooth_problem(k)) for k in (4, 10, 30)]
+    reduced_options = SolverOptions(formulation='reduced')
+    fd_options = SolverOptions(finite_differences=True)
     rows = []
     for name, problem in problems:
+        plan(problem)
         ours_time, ours = _median_time(lambda: plan(problem), repeats)
-        fd_time, fd = _median_time(
-            lambda: plan(problem, options=SolverOptions(finite_differences=True)),
-            max(1, repeats // 2))
+        reduced_time, reduced = _median_time(lambda: plan(problem, options=reduced_options),
+                                             repeats)
+        fd_time, fd = _median_time(lambda: plan(problem, options=fd_options),
+                                   max(1, repeats // 2))
         rows.append({'problem': name, 'via_points': problem.waypoints.shape[0],
-                     'ours_s': ours_time, 'finite_difference_s': fd_time,
-                     'speedup': fd_time / ours_time, 'ours_objective': ours.objective,
+                     'ours_s': ours_time, 'reduced_s': reduced_time,
+                     'finite_difference_s': fd_time, 'speedup': fd_time / ours_time,
+                     'ours_objective': ours.objective, 'reduced_objective': reduced.objective,
                      'finite_difference_objective': fd.objective,
                      'ours_status': ours.status.value,
                      'finite_difference_status': fd.status.value})
@@ -295,12 +305,14 @@ def main(argv=None):
     parser.add_argument('--latency-requests', type=int, default=200)
     args = parser.parse_args(argv)
     rows = solver_rows(args.repeats)
-    print('Solver speed: exact gradients vs finite differences (SLSQP, same model)')
-    print(table(['problem', 'K', 'ours [ms]', 'FD [ms]', 'FD / ours', 'objective ours',
-                 'objective FD', 'status ours / FD'],
+    print('Solver speed: default (full space, IPOPT) and reduced SLSQP with exact gradients '
+          'vs SLSQP with finite differences (same model)')
+    print(table(['problem', 'K', 'ours [ms]', 'reduced [ms]', 'FD [ms]', 'FD / ours',
+                 'objective ours', 'objective reduced', 'objective FD', 'status ours / FD'],
                 [[r['problem'], r['via_points'], f"{r['ours_s'] * 1e3:.1f}",
-                  f"{r['finite_difference_s'] * 1e3:.1f}", f"{r['speedup']:.1f}x",
-                  f"{r['ours_objective']:.6g}", f"{r['finite_difference_objective']:.6g}",
+                  f"{r['reduced_s'] * 1e3:.1f}", f"{r['finite_difference_s'] * 1e3:.1f}",
+                  f"{r['speedup']:.1f}x", f"{r['ours_objective']:.9g}",
+                  f"{r['reduced_objective']:.9g}", f"{r['finite_difference_objective']:.9g}",
                   f"{r['ours_status']} / {r['finite_difference_status']}"] for r in rows]))
     scale = scale_rows()
     print('\nLong paths: default solver (full space, IPOPT) vs reduced SLSQP, same problems '

@@ -13,6 +13,7 @@
 # limitations under the License.
 
 """The full-space IPOPT formulation solves the same problem as the reduced SLSQP (#6)."""
+from dataclasses import replace
 import time
 
 from jerk_planner import bench
@@ -20,7 +21,7 @@ from jerk_planner.core import full_space
 from jerk_planner.core.constraints import exact_peaks, interior_velocity_extrema
 from jerk_planner.core.planner import (_uses_full_space, evaluate, plan, PlanStatus,
                                        proportional_intervals, SOLVER_MARGIN)
-from jerk_planner.core.problem import Boundary
+from jerk_planner.core.problem import Anchoring, Boundary
 from jerk_planner.core.spline import solve_spline
 from jerk_planner.core.sqp import SolverOptions
 import numpy as np
@@ -91,12 +92,14 @@ def test_plan_in_full_space_matches_its_own_solver():
     assert result.objective == pytest.approx(full_space_plan(problem).objective, rel=1e-9)
 
 
-def test_auto_uses_full_space_for_long_free_paths_only():
-    short, long = smooth_problem(10, 1.5), smooth_problem(60, 1.5)
-    assert not _uses_full_space(short, SolverOptions())
-    assert _uses_full_space(long, SolverOptions()) is full_space.available()
-    assert not _uses_full_space(long, SolverOptions(finite_differences=True))
-    assert not _uses_full_space(long, REDUCED)
+def test_auto_uses_full_space_for_free_fixed_time_problems_only():
+    problem = smooth_problem(10, 1.5)
+    anchored = replace(problem, anchoring=Anchoring(
+        np.linspace(0, problem.execution_time, 10), tolerance=0.01))
+    assert _uses_full_space(problem, SolverOptions()) is full_space.available()
+    assert not _uses_full_space(anchored, SolverOptions())
+    assert not _uses_full_space(problem, SolverOptions(finite_differences=True))
+    assert not _uses_full_space(problem, REDUCED)
 
 
 def test_past_its_deadline_the_start_is_returned_and_verified():

@@ -50,9 +50,11 @@ from .objective import jerk_integral
 from .problem import Problem
 from .spline import KnotSpline
 
-#: Interval count from which ``plan`` uses this formulation by default (measured in
-#: ``make bench``: below it the reduced SLSQP is faster).
-FULL_SPACE_MIN_INTERVALS = 40
+#: Up to this many intervals the solver is expanded into scalar expressions (casadi SX):
+#: an iteration is then 2-4x faster and the one-off build 1.5-2x slower (K = 60: 28 against
+#: 70 ms per solve, 250 against 125 ms to build); beyond it the build would dominate
+#: (3.4 s at K = 1000).
+EXPAND_MAX_INTERVALS = 64
 #: IPOPT outcomes after which the reduced solver would not do better.
 FINAL_FAILURES = ('Infeasible_Problem_Detected', 'User_Requested_Stop')
 
@@ -99,7 +101,7 @@ def _interval_function(joint_count: int):
                        [equations, ca.sumsqr(step) / h, ratios])
 
 
-@functools.lru_cache(maxsize=8)
+@functools.lru_cache(maxsize=32)
 def _solver(interval_count: int, joint_count: int, max_iterations: int, tolerance: float):
     """
     Build the IPOPT solver for one problem size, once: its data come as parameters.
@@ -121,7 +123,8 @@ def _solver(interval_count: int, joint_count: int, max_iterations: int, toleranc
                                       velocity_limit, jerk_limit)
     g = ca.vertcat(ca.sum2(h), ca.vec(equations), ca.vec(ratios))
     deadline = _deadline_callback(x.numel(), g.numel())
-    options = {'print_time': False, 'ipopt.print_level': 0, 'ipopt.sb': 'yes',
+    options = {'print_time': False, 'expand': interval_count <= EXPAND_MAX_INTERVALS,
+               'ipopt.print_level': 0, 'ipopt.sb': 'yes',
                'ipopt.max_iter': max_iterations, 'ipopt.tol': tolerance,
                'iteration_callback': deadline}
     nlp = {'x': x, 'p': p, 'f': ca.sum2(terms) / p[-1], 'g': g}

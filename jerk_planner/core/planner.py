@@ -418,8 +418,7 @@ def _uses_full_space(problem: Problem, options: SolverOptions) -> bool:
     if options.finite_differences or _is_anchored(problem):
         return False
     if options.formulation == 'auto':
-        return (problem.interval_count >= full_space.FULL_SPACE_MIN_INTERVALS
-                and full_space.available())
+        return full_space.available()
     return options.formulation == 'full_space'
 
 
