@@ -72,7 +72,7 @@ def _median_time(function, repeats):
 
 def solver_rows(repeats: int):
     """
-    The default solver against SLSQP with finite differences on the same model.
+    Time the default solver against SLSQP with finite differences on the same model.
 
     The reduced SLSQP with exact gradients (the default before the full-space solver) runs
     beside them. The default's first call at a size builds its solver; the median is warm.

@@ -13,7 +13,7 @@
 # limitations under the License.
 
 """
-The fixed-time problem (paper Eq. 13-19) in full space, for a sparse interior-point solver.
+The planning problem (paper Eq. 13-19) in full space, for a sparse interior-point solver.
 
 The reduced formulation of :mod:`.planner` has only the intervals h as variables, and every
 limit row depends on every h through the spline solve (paper Eq. 4-8): SLSQP's dense
@@ -107,27 +107,28 @@ def _solver(interval_count: int, joint_count: int, max_iterations: int, toleranc
     Build the IPOPT solver for one problem size, once: its data come as parameters.
 
     Parameters p: the state scales (3N), the velocity and jerk limits (N each) and the
-    objective's reference value. Returns the solver and its deadline callback, whose
-    ``deadline`` attribute is set before each call.
+    weights of the jerk integral and of T in the objective. Returns the solver and its
+    deadline callback, whose ``deadline`` attribute is set before each call.
     """
     import casadi as ca
     n = joint_count
     knots = interval_count + 1
     x = ca.MX.sym('x', interval_count + 3 * n * knots)
-    p = ca.MX.sym('p', 5 * n + 1)
+    p = ca.MX.sym('p', 5 * n + 2)
     h = x[:interval_count].T
     states = ca.reshape(x[interval_count:], 3 * n, knots)
     scale, velocity_limit, jerk_limit = p[:3 * n], p[3 * n:4 * n], p[4 * n:5 * n]
     mapped = _interval_function(n).map(interval_count, 'serial')
     equations, terms, ratios = mapped(h, states[:, :-1], states[:, 1:], scale,
                                       velocity_limit, jerk_limit)
-    g = ca.vertcat(ca.sum2(h), ca.vec(equations), ca.vec(ratios))
+    duration = ca.sum2(h)
+    g = ca.vertcat(duration, ca.vec(equations), ca.vec(ratios))
     deadline = _deadline_callback(x.numel(), g.numel())
     options = {'print_time': False, 'expand': interval_count <= EXPAND_MAX_INTERVALS,
                'ipopt.print_level': 0, 'ipopt.sb': 'yes',
                'ipopt.max_iter': max_iterations, 'ipopt.tol': tolerance,
                'iteration_callback': deadline}
-    nlp = {'x': x, 'p': p, 'f': ca.sum2(terms) / p[-1], 'g': g}
+    nlp = {'x': x, 'p': p, 'f': p[-2] * ca.sum2(terms) + p[-1] * duration, 'g': g}
     return ca.nlpsol('jerk_full_space', 'ipopt', nlp, options), deadline
 
 
@@ -207,19 +208,26 @@ def _state_bounds(problem: Problem, spline_margin: float):
 
 
 def solve_full_space(problem: Problem, start: KnotSpline, margin: float,
+                     jerk_weight: float = 1.0, time_weight: float = 0.0,
                      max_iterations: int = 3000, tolerance: float = 1e-10,
                      deadline: float | None = None) -> FullSpaceResult:
     """
-    Minimise the jerk integral at T = sum of the start's intervals (paper Eq. 13-19).
+    Minimise k_J * jerk integral + k_T * T subject to the limits (paper Eq. 13-19).
+
+    With ``time_weight`` 0 (``fixed_time``), T is the start's duration; otherwise T is free:
+    ``jerk_weight`` 0 gives the minimum time, both the ``time_jerk`` trade-off.
 
     Parameters
     ----------
     problem : Problem
-        A ``fixed_time`` problem without anchoring.
+        A problem without anchoring.
     start : KnotSpline
-        The starting point (any intervals summing to T, their spline).
+        The starting point (any intervals, their spline; it need not meet the limits).
     margin : float
         Every limit is aimed at (1 - margin) of itself, as in the reduced solver.
+    jerk_weight, time_weight : float
+        k_J (per units^2 / s^5) and k_T (per s); the objective is divided by its value at
+        the start.
     max_iterations, tolerance : int, float
         IPOPT's ``max_iter`` and ``tol``.
     deadline : float or None
@@ -233,9 +241,9 @@ def solve_full_space(problem: Problem, start: KnotSpline, margin: float,
     states = np.vstack([start.positions.T, start.velocities.T, start.accelerations.T])
     lower, upper = _state_bounds(problem, margin)
     states = np.clip(states, lower, upper)
-    reference = max(jerk_integral(start), 1e-300)
+    reference = max(jerk_weight * jerk_integral(start) + time_weight * duration, 1e-300)
     parameters = np.concatenate([scale, problem.limits.velocity, problem.limits.jerk,
-                                 [reference]])
+                                 [jerk_weight / reference, time_weight / reference]])
     if deadline is not None and time.perf_counter() >= deadline:
         return FullSpaceResult(start.intervals, False, 0, 'stopped at the deadline')
     solver, stop = _solver(count, n, max_iterations, tolerance)
@@ -243,14 +251,15 @@ def solve_full_space(problem: Problem, start: KnotSpline, margin: float,
     scaled = scale[:, None]
     rows = 2 * n * count
     shrink = 1 - margin
+    total = [duration, duration] if time_weight == 0 else [0.0, np.inf]
     arguments = {
         'x0': np.concatenate([start.intervals, (states / scaled).ravel(order='F')]),
         'p': parameters,
         'lbx': np.concatenate([np.full(count, problem.min_interval),
                                (lower / scaled).ravel(order='F')]),
         'ubx': np.concatenate([np.full(count, np.inf), (upper / scaled).ravel(order='F')]),
-        'lbg': np.concatenate([[duration], np.zeros(rows), np.full(rows, -shrink)]),
-        'ubg': np.concatenate([[duration], np.zeros(rows), np.full(rows, shrink)]),
+        'lbg': np.concatenate([total[:1], np.zeros(rows), np.full(rows, -shrink)]),
+        'ubg': np.concatenate([total[1:], np.zeros(rows), np.full(rows, shrink)]),
     }
     result = solver(**arguments)
     stats = solver.stats()

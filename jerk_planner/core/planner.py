@@ -414,7 +414,7 @@ def _solve_jerk_at_time(model, duration, h0, options):
 
 
 def _uses_full_space(problem: Problem, options: SolverOptions) -> bool:
-    """Whether a fixed-time solve goes to :mod:`.full_space` (see ``SolverOptions``)."""
+    """Whether a solve goes to :mod:`.full_space` (see ``SolverOptions``)."""
     if options.finite_differences or _is_anchored(problem):
         return False
     if options.formulation == 'auto':
@@ -422,23 +422,31 @@ def _uses_full_space(problem: Problem, options: SolverOptions) -> bool:
     return options.formulation == 'full_space'
 
 
-def _solve_fixed_time(model, duration, h0, options):
+def _solve_in_full_space(model, h0, options, jerk_weight=1.0, time_weight=0.0):
     """
-    Phase: the jerk optimum at fixed time, in full space or reduced (``SolverOptions``).
+    Run :func:`.full_space.solve_full_space` from intervals ``h0`` (s).
 
-    A full-space run that ends neither converged nor locally infeasible (an iteration cap,
-    a numerical failure) is followed by the reduced solver from the same start.
+    Returns its result, or None when the reduced solver should run instead: IPOPT ended
+    neither converged nor out of time, nor (with T fixed) locally infeasible, which the
+    reduced solver would not change.
     """
-    problem = model.problem
-    if not _uses_full_space(problem, options):
-        return _solve_jerk_at_time(model, duration, h0, options)
     result = full_space.solve_full_space(
-        problem, model.spline(h0), SOLVER_MARGIN, max_iterations=options.max_iterations,
-        deadline=options.deadline)
-    if result.converged or result.message in full_space.FINAL_FAILURES or options.out_of_time:
-        return SqpResult(result.intervals / duration, result.converged, result.iterations,
-                         f'IPOPT: {result.message}')
+        model.problem, model.spline(h0), SOLVER_MARGIN, jerk_weight, time_weight,
+        max_iterations=options.max_iterations, deadline=options.deadline)
+    final = full_space.FINAL_FAILURES if time_weight == 0 else ('User_Requested_Stop',)
+    if result.converged or result.message in final or options.out_of_time:
+        return result
     logger.info('full-space solve ended with %s; solving reduced', result.message)
+    return None
+
+
+def _solve_fixed_time(model, duration, h0, options):
+    """Phase: the jerk optimum at fixed time, in full space or reduced (``SolverOptions``)."""
+    if _uses_full_space(model.problem, options):
+        result = _solve_in_full_space(model, h0, options)
+        if result is not None:
+            return SqpResult(result.intervals / duration, result.converged, result.iterations,
+                             f'IPOPT: {result.message}')
     return _solve_jerk_at_time(model, duration, h0, options)
 
 
@@ -586,13 +594,23 @@ def _ratio_powers(problem):
 
 def _solve_min_time(model, options):
     """
-    Phase: minimise T = sum h subject to the limits, from a feasible start.
+    Phase: minimise T = sum h subject to the limits.
 
-    Without rest at both ends, time scaling is not exact and SLSQP works on h directly;
-    the shortest feasible iterate it evaluates is kept, so the result is never longer than
-    the feasible start.
+    In full space IPOPT starts from the time-scaled proportional shape (feasible or not);
+    its answer is kept when it converged and meets every limit exactly. Otherwise the
+    reduced solver runs, from a feasible start: without rest at both ends, time scaling is
+    not exact and SLSQP works on h directly; the shortest feasible iterate it evaluates is
+    kept, so the result is never longer than the feasible start.
     """
     problem = model.problem
+    if _uses_full_space(problem, options):
+        shape = proportional_intervals(problem)
+        result = _solve_in_full_space(model, shape * _scaled_minimum_time(model, shape),
+                                      options, jerk_weight=0.0, time_weight=1.0)
+        if result is not None and result.converged and _exactly_feasible(
+                model.spline(result.intervals), problem):
+            return result.intervals, SqpResult(result.intervals, True, result.iterations,
+                                               f'IPOPT: {result.message}')
     if problem.boundary.is_at_rest:
         return _solve_min_time_at_rest(model, options)
     h0 = _feasible_start(model)
@@ -636,14 +654,27 @@ def minimum_feasible_time(problem: Problem,
 
 
 def _solve_time_jerk(model, options):
-    """Phase: minimise k_T T + k_J * jerk integral subject to the limits."""
+    """
+    Phase: minimise k_T T + k_J * jerk integral subject to the limits.
+
+    Both formulations start at 1.5 x the minimum time of the scaled proportional shape;
+    IPOPT does not need that start to be feasible, SLSQP does.
+    """
     problem = model.problem
+    weights = problem.weights
     h0 = _feasible_start(model)
+    if _uses_full_space(problem, options):
+        shape = proportional_intervals(problem)
+        start = shape * _scaled_minimum_time(model, shape) if h0 is None else h0
+        result = _solve_in_full_space(model, 1.5 * start, options, weights.jerk,
+                                      weights.time)
+        if result is not None and result.converged:
+            return result.intervals, SqpResult(result.intervals, True, result.iterations,
+                                               f'IPOPT: {result.message}')
     if h0 is None:
         return None, None
     h0 = h0 * 1.5
     scale = h0.sum()
-    weights = problem.weights
     reference = weights.time * h0.sum() + weights.jerk * jerk_integral(model.spline(h0))
 
     def objective(x):

@@ -29,7 +29,7 @@ import math
 import numpy as np
 
 from .parts import plan_in_parts
-from .planner import Plan, plan, PlanStatus
+from .planner import Plan, plan, PlanStatus, proportional_intervals, scaled_feasible_time
 from .problem import Anchoring, Boundary, Mode, Problem, ProblemError
 from .sqp import SolverOptions
 
@@ -70,6 +70,13 @@ def check_waypoints(waypoints, max_waypoints: int) -> np.ndarray:
     if same.size:
         raise ProblemError(f'waypoints: waypoints {same[0]} and {same[0] + 1} are identical')
     return waypoints
+
+
+#: Up to this many intervals, an ``extend_time`` request that may be infeasible solves its
+#: minimum time first: for a 4-pose request that costs about one fixed-time solve (26 ms
+#: median), against 30-300 ms for IPOPT to prove its T infeasible; on a long path the
+#: minimum time costs far more than the fixed-time solve it might save.
+MIN_TIME_FIRST_MAX_INTERVALS = 12
 
 
 def _round_up(duration, period):
@@ -186,23 +193,13 @@ def plan_request(settings, waypoints, requested_time=None, start: MotionState = 
                       boundary=boundary, weights=settings.weights,
                       min_interval=settings.min_interval, servo_period=settings.servo_period,
                       joint_names=settings.joint_names, anchoring=anchoring)
-    result = _solve(problem, settings, options, times)
-    if (result.status is PlanStatus.INFEASIBLE and settings.on_infeasible == 'extend_time'
-            and settings.timing == 'anchored'):
-        result = _stretched(problem, settings, options, result)
-    elif (result.status is PlanStatus.INFEASIBLE and settings.on_infeasible == 'extend_time'
+    if (settings.on_infeasible == 'extend_time' and settings.timing != 'anchored'
             and problem.mode is Mode.FIXED_TIME):
-        problem = replace(problem, anchoring=None)
-        minimum = result.min_feasible_time or _minimum_time(problem, options)
-        extended = _round_up(minimum, settings.servo_period)
-        while True:
-            retry = plan(replace(problem, execution_time=extended), options=options)
-            if retry.feasible or extended > 4 * minimum or options.out_of_time:
-                break
-            extended = _round_up(extended * 1.01, settings.servo_period)
-        result = replace(retry, message=f'extended T from {duration:g} s to {extended:g} s '
-                                        f'(minimum feasible): {retry.message}',
-                         min_feasible_time=minimum)
+        result = _plan_or_extend(problem, settings, options, times)
+    else:
+        result = _solve(problem, settings, options, times)
+        if result.status is PlanStatus.INFEASIBLE and settings.on_infeasible == 'extend_time':
+            result = _stretched(problem, settings, options, result)
     return check_strokes(result, settings)
 
 
@@ -232,9 +229,60 @@ def _solve(problem, settings, options, times):
     return plan(problem, options=options)
 
 
-def _minimum_time(problem, options):
-    return plan(replace(problem, mode=Mode.MIN_TIME, execution_time=None),
-                options=options).execution_time
+def _plan_or_extend(problem, settings, options, times):
+    """
+    Plan a fixed-time request, or at its minimum feasible T where its own T is too short.
+
+    A short request (:data:`MIN_TIME_FIRST_MAX_INTERVALS`) whose T is below the one at
+    which the time-scaled proportional shape (paper Eq. 20) meets every limit may well be
+    infeasible, so its minimum time is solved first: an infeasible request then costs that
+    solve and one fixed-time solve, not a failed solve at its own T as well (a 20 ms
+    instruction cycle with ``extend_time``). Otherwise the minimum time is solved only
+    after a failed solve.
+    """
+    free = replace(problem, anchoring=None)
+    fastest = None
+    if problem.interval_count <= MIN_TIME_FIRST_MAX_INTERVALS and (
+            problem.execution_time < scaled_feasible_time(free, proportional_intervals(free))):
+        fastest = _fastest(free, options)
+        if fastest.feasible and fastest.execution_time > problem.execution_time:
+            return _extended(free, settings, options, fastest)
+    result = _solve(problem, settings, replace(options, diagnose_infeasible=False), times)
+    if result.status is not PlanStatus.INFEASIBLE:
+        return result
+    fastest = fastest or _fastest(free, options)
+    if not fastest.feasible:
+        return replace(result, message=f'{result.message}; no feasible T found to extend '
+                                       f'to: {fastest.message}')
+    return _extended(free, settings, options, fastest)
+
+
+def _fastest(problem, options):
+    """Return the minimum-time plan of a fixed-time problem's via points."""
+    return plan(replace(problem, mode=Mode.MIN_TIME, execution_time=None), options=options)
+
+
+def _extended(problem, settings, options, fastest):
+    """
+    Plan at the requested T or the minimum feasible one, whichever is longer.
+
+    That T is rounded up to the servo period (and raised by 1 % steps while the limits do
+    not hold there); the minimum-time intervals start the fixed-time solve.
+    """
+    duration = problem.execution_time
+    minimum = fastest.execution_time
+    extended = max(_round_up(minimum, settings.servo_period), duration)
+    while True:
+        retry = plan(replace(problem, execution_time=extended),
+                     initial_intervals=fastest.spline.intervals, options=options)
+        if retry.feasible or extended > 4 * minimum or options.out_of_time:
+            break
+        extended = _round_up(extended * 1.01, settings.servo_period)
+    if extended == duration:
+        return replace(retry, min_feasible_time=minimum)
+    return replace(retry, message=f'extended T from {duration:g} s to {extended:g} s '
+                                  f'(minimum feasible): {retry.message}',
+                   min_feasible_time=minimum)
 
 
 def check_strokes(result: Plan, settings) -> Plan:

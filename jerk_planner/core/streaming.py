@@ -49,7 +49,7 @@ from .sqp import SolverOptions
 END_STATE_CAP = 0.9
 #: Solver settings for one horizon: small problems, and a late answer is a useless one.
 STREAM_OPTIONS = SolverOptions(diagnose_infeasible=False, max_iterations=60,
-                               activation_rounds=3)
+                               activation_rounds=3, formulation='reduced')
 #: A horizon exceeding a limit by more than this factor at its due times is not solved
 #: anchored (moving the knots gained at most 1.4 x in the measured cases) but stretched at once.
 HOPELESS_RATIO = 2.0
