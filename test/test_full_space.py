@@ -21,7 +21,9 @@ from jerk_planner.core import full_space
 from jerk_planner.core.constraints import exact_peaks, interior_velocity_extrema
 from jerk_planner.core.planner import (_uses_full_space, evaluate, plan, PlanStatus,
                                        proportional_intervals, SOLVER_MARGIN)
-from jerk_planner.core.problem import Anchoring, Boundary
+from jerk_planner.core.planner_settings import PlannerSettings
+from jerk_planner.core.problem import Anchoring, Boundary, Limits, Mode, Problem
+from jerk_planner.core.request import MotionState, plan_request
 from jerk_planner.core.spline import solve_spline
 from jerk_planner.core.sqp import SolverOptions
 import numpy as np
@@ -134,3 +136,63 @@ def test_an_infeasible_time_is_reported_with_its_limit():
 def test_an_unknown_formulation_names_the_field():
     with pytest.raises(ValueError, match='formulation'):
         SolverOptions(formulation='dense')
+
+
+@pytest.mark.parametrize('point_count, at_rest', [(4, True), (10, True), (10, False)])
+def test_minimum_time_in_full_space_matches_the_reduced_solver(point_count, at_rest):
+    boundary = None if at_rest else Boundary(np.full(6, 0.3), np.full(6, -0.5),
+                                             np.full(6, -0.2), np.zeros(6))
+    problem = replace(smooth_problem(point_count, 1.0, boundary=boundary),
+                      mode=Mode.MIN_TIME, execution_time=None)
+    full, reduced = plan(problem, options=FULL_SPACE), plan(problem, options=REDUCED)
+    assert full.feasible and reduced.feasible
+    assert full.execution_time == pytest.approx(reduced.execution_time, rel=1e-6)
+    assert exact_peaks(full.spline, problem.limits).ratios.max() > 0.99
+    assert_within_limits_on_samples(full)
+
+
+def test_time_jerk_in_full_space_reaches_the_reduced_trade_off():
+    problem = replace(smooth_problem(10, 1.0), mode=Mode.TIME_JERK, execution_time=None)
+    weights = problem.weights
+
+    def cost(result):
+        return weights.time * result.execution_time + weights.jerk * result.objective
+
+    full, reduced = plan(problem, options=FULL_SPACE), plan(problem, options=REDUCED)
+    assert full.feasible and reduced.feasible
+    assert cost(full) == pytest.approx(cost(reduced), rel=1e-6)
+    assert_within_limits_on_samples(full)
+
+
+#: A start in motion, braking hard (2.7 of 3 m/s^2): no time scaling of the proportional
+#: shape meets the limits (the first interval must stay short), so the reduced solver,
+#: which needs a feasible start, finds no minimum time; IPOPT needs none.
+BRAKING = Problem(np.array([[0.026], [0.0014], [0.0026], [0.0035], [0.0037]]),
+                  Limits([0.385], [3.0], [40.0]), mode=Mode.MIN_TIME,
+                  boundary=Boundary([-0.035], [-2.7], [0.0], [0.0]))
+
+
+def test_a_minimum_time_is_found_where_time_scaling_finds_no_feasible_start():
+    reduced = plan(BRAKING, options=REDUCED)
+    assert reduced.status is PlanStatus.INFEASIBLE and 'no feasible' in reduced.message
+    full = plan(BRAKING)
+    assert full.feasible, full.message
+    assert 0.2 < full.execution_time < 0.5
+    assert_within_limits_on_samples(full)
+    np.testing.assert_allclose(full.samples.accelerations[0], [-2.7], atol=1e-9)
+
+
+def test_extend_time_plans_a_short_request_at_its_minimum_time():
+    """A 20 ms cycle cannot brake in time: the plan is extended to the minimum feasible T."""
+    settings = PlannerSettings.from_parameters({
+        'joint_names': ['a'], 'limits.velocity': [0.385], 'limits.acceleration': [3.0],
+        'limits.jerk': [40.0], 'on_infeasible': 'extend_time'})
+    start = MotionState(BRAKING.waypoints[0], BRAKING.boundary.start_velocity,
+                        BRAKING.boundary.start_acceleration)
+    result = plan_request(settings, BRAKING.waypoints[1:], start=start, cycle=0.02)
+    fastest = plan(BRAKING)
+    assert result.feasible, result.message
+    assert result.message.startswith('extended T from 0.08 s to ')
+    assert result.min_feasible_time == pytest.approx(fastest.execution_time, rel=1e-6)
+    assert fastest.execution_time <= result.execution_time < fastest.execution_time + 1e-3
+    assert_within_limits_on_samples(result)
