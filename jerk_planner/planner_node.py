@@ -27,7 +27,6 @@ first, so parameter and replan services stay responsive.
 """
 
 import array
-from concurrent.futures import Future
 from dataclasses import dataclass, field, replace
 import sys
 import threading
@@ -40,13 +39,12 @@ import numpy as np
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 import rclpy
-from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.executors import (ExternalShutdownException, MultiThreadedExecutor,
-                             SingleThreadedExecutor)
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
+from rclpy.task import Future
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
@@ -66,8 +64,10 @@ LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                      reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 MAX_PLANNING_ATTEMPTS = 4
-#: The planning thread holds the GIL for up to this long (s) before the executor's threads
-#: get it; Python's default (5 ms) delayed message callbacks by tens of milliseconds.
+#: How long a replan service call waits for its plan, s.
+REPLAN_TIMEOUT = 60.0
+#: The planning thread holds the GIL for up to this long (s) before the executor's thread
+#: gets it; Python's default (5 ms) delayed message callbacks by tens of milliseconds.
 GIL_SWITCH_INTERVAL = 0.0005
 #: A stream plan's solver stops this long (s) before its takeover, to leave time to publish.
 PUBLISH_MARGIN = 0.01
@@ -224,8 +224,7 @@ class PlannerNode(Node):
                 self._on_servo_state, self.settings.joint_names,
                 int(round(self.settings.servo_period * NANOSECONDS)))
         self.create_subscription(JointTrajectory, '~/joint_waypoints', self._on_joints, 10)
-        self.create_service(Trigger, '~/replan', self._on_replan,
-                            callback_group=ReentrantCallbackGroup())
+        self.create_service(Trigger, '~/replan', self._on_replan)
         self._condition = threading.Condition()
         self._pending = None
         self._last_request = None
@@ -374,20 +373,23 @@ class PlannerNode(Node):
             return
         self._submit(_Request(waypoints, duration, 'joint_waypoints', times=times))
 
-    def _on_replan(self, request, response):
+    async def _on_replan(self, request, response):
+        """Plan the last request again; answer when the worker has planned it."""
         with self._condition:
             last = self._last_request
         if last is None:
             response.success = False
             response.message = 'no waypoints received yet'
             return response
-        future = Future()
+        future = Future(executor=self.executor)
+        timeout = self.create_timer(REPLAN_TIMEOUT, lambda: future.done() or future.set_result(
+            (False, f'planning did not finish in {REPLAN_TIMEOUT:g} s')))
+        # Run on the executor when the worker sets the result, so that it wakes up and
+        # resumes this coroutine.
+        future.add_done_callback(lambda _: self.destroy_timer(timeout))
         self._submit(_Request(last.waypoints, last.duration, 'replan', future, last.cycle,
                               last.times))
-        try:
-            response.success, response.message = future.result(timeout=60.0)
-        except TimeoutError:
-            response.success, response.message = False, 'planning did not finish in 60 s'
+        response.success, response.message = await future
         return response
 
     def _submit(self, request, acknowledge=True):
@@ -598,7 +600,10 @@ def main(args=None):
     node = None
     try:
         node = PlannerNode()
-        executor = MultiThreadedExecutor(num_threads=4)
+        # One executor thread: planning has its own thread, and the replan service awaits
+        # it. rclpy's MultiThreadedExecutor delivered a PoseArray to its callback 30-130 ms
+        # late in one request of five (p50 4 ms); this one within 2 ms (issue #6).
+        executor = SingleThreadedExecutor()
         executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
