@@ -16,7 +16,8 @@
 Running the nodes as processes on an isolated DDS domain (the demo and the tests).
 
 Each session gets its own ``ROS_DOMAIN_ID`` and ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``,
-so parallel runs never see each other and nothing leaves the machine.
+so parallel runs never see each other and nothing leaves the machine, and Fast DDS gets a
+shared-memory segment that holds a whole plan (``config/fastdds_localhost.xml``).
 """
 
 import os
@@ -26,6 +27,8 @@ import signal
 import subprocess
 import sys
 import time
+
+from .resources import config_path
 
 
 def isolated_environment(log_dir, domain_id=None) -> dict:
@@ -38,6 +41,7 @@ def isolated_environment(log_dir, domain_id=None) -> dict:
                                if p and p != sys.prefix]
     env['AMENT_PREFIX_PATH'] = os.pathsep.join(prefixes)
     env['PYTHONUNBUFFERED'] = '1'
+    env.setdefault('FASTRTPS_DEFAULT_PROFILES_FILE', str(config_path('fastdds_localhost.xml')))
     return env
 
 

@@ -25,6 +25,8 @@ import pytest
 os.environ['ROS_DOMAIN_ID'] = str(random.SystemRandom().randint(1, 100))
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('ROS_LOG_DIR', os.path.join(os.getcwd(), 'runs', 'ros_log'))
+# The same Fast DDS profile as the nodes the tests start (see jerk_planner.launch).
+os.environ.setdefault('FASTRTPS_DEFAULT_PROFILES_FILE', str(config_path('fastdds_localhost.xml')))
 
 
 @pytest.fixture(scope='session')
