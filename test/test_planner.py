@@ -19,7 +19,8 @@ from conftest import random_problem
 from hypothesis import given, settings, strategies as st
 from jerk_planner.core import paper_cases
 from jerk_planner.core.constraints import exact_peaks
-from jerk_planner.core.planner import evaluate, minimum_feasible_time, plan, PlanStatus
+from jerk_planner.core.planner import (evaluate, minimum_feasible_time, plan, PlanStatus,
+                                       proportional_intervals)
 from jerk_planner.core.problem import Mode
 from jerk_planner.core.sampling import sample
 import numpy as np
@@ -178,3 +179,14 @@ def test_a_solver_deadline_returns_the_verified_iterate_or_says_it_stopped():
         else:
             assert not stopped.feasible
             assert stopped.message.endswith('(the solver stopped at its deadline)')
+
+
+def test_an_infeasible_report_never_names_a_peak_worse_than_its_start():
+    """The minimax far from any feasible point once ended at 1.8e7 x the jerk limit."""
+    from jerk_planner.bench import smooth_problem
+    problem = smooth_problem(10, seed=0, minimum_time=False, time_factor=0.3)
+    result = plan(problem)
+    assert result.status is PlanStatus.INFEASIBLE
+    start = evaluate(problem, proportional_intervals(problem, problem.execution_time))
+    assert result.best_ratio <= start.peaks.ratios.max() * (1 + 1e-9)
+    assert 'the least peak found is' in result.message

@@ -23,10 +23,12 @@ Jerk-optimal interval scheduling (paper Sec. II, Eq. 13-20) and its two variants
   when that keeps the limits, which it does for rest-to-rest motion);
 - ``time_jerk``: minimise k_T T + k_J * jerk integral (Gasparetto and Zanotto 2008).
 
-The paper's SQP-F is replaced by scipy's SLSQP with exact gradients. A request whose limits
-cannot all hold is a result, not an exception: it names the limit and joint that fail,
-the smallest achievable ratio of peak to limit at the requested T, and the minimum
-feasible T. Every returned plan is checked on dense samples at the servo period.
+The paper's SQP-F is replaced by IPOPT on the full-space formulation (:mod:`.full_space`,
+when casadi is installed) or by scipy's SLSQP over h with exact gradients (the reduced
+formulation, here). A request whose limits cannot all hold is a result, not an exception:
+it names the limit and joint that fail, the least ratio of peak to limit found at the
+requested T, and the minimum feasible T. Every returned plan is checked on dense samples
+at the servo period.
 """
 from __future__ import annotations
 
@@ -91,8 +93,8 @@ class Plan:
         infeasible anchored request, the T at which its least-peak plan, scaled in time,
         meets them.
     best_ratio : float or None
-        For an infeasible fixed-time request: the smallest achievable largest ratio of a
-        peak to its limit at the requested T.
+        For an infeasible fixed-time request: the least largest ratio of a peak to its limit
+        found at the requested T (a local minimax; the start where that ends worse).
 
     """
 
@@ -451,7 +453,7 @@ def _solve_fixed_time(model, duration, h0, options):
 
 
 def _solve_minimax_ratio(model, duration, h0, options):
-    """Phase: the smallest achievable largest ratio of peak to limit at fixed total time."""
+    """Phase: the least largest ratio of peak to limit at fixed total time (local)."""
     problem = model.problem
     scale = duration
     k = h0.size
@@ -718,6 +720,11 @@ def _infeasible_fixed_time(model, duration, h0, iterations, started, options):
     iterations += minimax.iterations
     h = minimax.x[:-1] * duration
     h *= duration / h.sum()
+    # SLSQP far from any feasible point can end worse than it started (a 10-point case at
+    # 0.3 x its minimum T ended at 1.8e7 x the jerk limit): the start is then the answer.
+    if not (np.all(np.isfinite(h)) and np.all(h >= problem.min_interval * (1 - 1e-6))) or (
+            _worst_ratio(model, h) > _worst_ratio(model, h0)):
+        h = h0
     spline = model.spline(h)
     ratios = exact_peaks(spline, problem.limits)
     limit, joint, ratio = ratios.worst()
@@ -748,10 +755,15 @@ def _infeasible_fixed_time(model, duration, h0, iterations, started, options):
     peak = ratios.values[kind, joint]
     limit_value = problem.limits.as_rows()[kind, joint]
     message = (f'infeasible at T={duration:g} s: the {limit} limit of '
-               f'{problem.joint_names[joint]} cannot be met, the smallest achievable peak is '
+               f'{problem.joint_names[joint]} cannot be met, the least peak found is '
                f'{ratio:.3f} x the limit ({peak:.6g} > {limit_value:.6g}); {minimum}')
     return _finish(problem, spline, PlanStatus.INFEASIBLE, iterations, started, message,
                    min_feasible_time=t_min, best_ratio=ratio)
+
+
+def _worst_ratio(model, intervals) -> float:
+    """Largest ratio of peak to limit of the spline at ``intervals``."""
+    return float(exact_peaks(model.spline(intervals), model.problem.limits).ratios.max())
 
 
 def _anchored_stretch(problem, peaks: Peaks) -> float:
