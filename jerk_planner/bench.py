@@ -28,6 +28,7 @@ import time
 
 import numpy as np
 
+from .core import full_space
 from .core.planner import (minimum_feasible_time, plan, proportional_intervals,
                            scaled_feasible_time)
 from .core.problem import Limits, Mode, Problem
@@ -108,13 +109,14 @@ def scale_rows(repeats: int = 3):
     """
     Time the default solver (full space from 40 intervals) against the reduced SLSQP.
 
-    The default solver's first call at a size builds its IPOPT solver (cold); the median
-    of the later calls reuses it (warm). The reduced SLSQP runs once, where it fits in a
+    The default solver's first call at a size builds its IPOPT solver (cold: the cache is
+    emptied first); the median of the later calls reuses it (warm). The reduced SLSQP runs once, where it fits in a
     minute. The growth exponent is log(t_K / t_prev) / log(K / K_prev) of the cold times.
     """
     rows = []
     for k in SCALE:
         problem = smooth_problem(k, minimum_time=False)
+        full_space.forget_solvers()
         started = time.perf_counter()
         cold = plan(problem)
         cold_s = time.perf_counter() - started

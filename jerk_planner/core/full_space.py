@@ -137,6 +137,11 @@ def _solver(interval_count: int, joint_count: int, max_iterations: int, toleranc
     return ca.nlpsol('jerk_full_space', 'ipopt', nlp, options), deadline
 
 
+def forget_solvers():
+    """Drop every cached solver, so that the next solve of each size builds its own."""
+    _solver.cache_clear()
+
+
 def _deadline_callback(variable_count: int, row_count: int):
     """Return an IPOPT iteration callback that stops the solve past its ``deadline``."""
     import casadi as ca
