@@ -107,11 +107,12 @@ REDUCED_MAX_POINTS = 300
 
 def scale_rows(repeats: int = 3):
     """
-    Time the default solver (full space from 40 intervals) against the reduced SLSQP.
+    Time the default solver (full space, IPOPT) against the reduced SLSQP.
 
     The default solver's first call at a size builds its IPOPT solver (cold: the cache is
-    emptied first); the median of the later calls reuses it (warm). The reduced SLSQP runs once, where it fits in a
-    minute. The growth exponent is log(t_K / t_prev) / log(K / K_prev) of the cold times.
+    emptied first); the median of the later calls reuses it (warm). The reduced SLSQP runs
+    once, where it fits in a minute. The growth exponent is log(t_K / t_prev) /
+    log(K / K_prev) of the cold times.
     """
     rows = []
     for k in SCALE:
