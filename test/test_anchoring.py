@@ -17,7 +17,7 @@
 import dataclasses
 
 from hypothesis import given, settings, strategies as st
-from jerk_planner.core.planner import plan
+from jerk_planner.core.planner import plan, PlanStatus
 from jerk_planner.core.planner_settings import PlannerSettings
 from jerk_planner.core.problem import Anchoring, Boundary, Limits, Mode, Problem, ProblemError
 from jerk_planner.core.request import MotionState, plan_request
@@ -181,3 +181,14 @@ def test_boundary_state_is_kept_with_anchoring():
     np.testing.assert_allclose(result.spline.velocities[0], 0.05, atol=1e-9)
     np.testing.assert_allclose(result.spline.accelerations[-1], -0.1, atol=1e-9)
     assert result.max_retiming <= 1e-9
+
+
+def test_an_infeasible_min_time_request_with_extend_time_is_reported_not_stretched():
+    """extend_time stretches anchored requests only; a min_time request says why it fails."""
+    settings = PlannerSettings.from_parameters({
+        'joint_names': ['a'], 'limits.velocity': [0.385], 'limits.acceleration': [3.0],
+        'limits.jerk': [40.0], 'on_infeasible': 'extend_time', 'mode': 'min_time'})
+    start = MotionState(np.zeros(1), np.array([0.38]), np.array([2.9]))
+    result = plan_request(settings, np.array([[0.001]]), start=start)
+    assert result.status is PlanStatus.INFEASIBLE, result.message
+    assert result.message

@@ -198,7 +198,8 @@ def plan_request(settings, waypoints, requested_time=None, start: MotionState = 
         result = _plan_or_extend(problem, settings, options, times)
     else:
         result = _solve(problem, settings, options, times)
-        if result.status is PlanStatus.INFEASIBLE and settings.on_infeasible == 'extend_time':
+        if (result.status is PlanStatus.INFEASIBLE and settings.on_infeasible == 'extend_time'
+                and settings.timing == 'anchored'):
             result = _stretched(problem, settings, options, result)
     return check_strokes(result, settings)
 

@@ -48,6 +48,8 @@ from .sqp import SolverOptions
 #: Estimated end velocity and acceleration are capped at this share of their limits.
 END_STATE_CAP = 0.9
 #: Solver settings for one horizon: small problems, and a late answer is a useless one.
+#: The reduced SLSQP, whose 60-iteration cap suits them: IPOPT's minimum-time fallback
+#: needs 50-200 iterations, and with it the velocity-step stream did not catch up (tested).
 STREAM_OPTIONS = SolverOptions(diagnose_infeasible=False, max_iterations=60,
                                activation_rounds=3, formulation='reduced')
 #: A horizon exceeding a limit by more than this factor at its due times is not solved
