@@ -27,9 +27,10 @@ pair of local equations of each interval (paper Eq. 2-3 integrated over h_i),
     v_{i+1} = v_i + h_i (A_i + A_{i+1}) / 2,
 
 and every limit is local as well: the acceleration bound (Eq. 18) and the velocity bound at
-the knots (Eq. 16) are bounds on variables, the jerk bound (Eq. 19) is linear,
-|A_{i+1} - A_i| <= JC h_i, and the interior velocity extremum (Eq. 17) depends on one
-interval. So are the objective terms (A_{i+1} - A_i)^2 / h_i (Eq. 15). Every Jacobian and
+the knots (Eq. 16) are bounds on variables, the jerk bound (Eq. 19) is the ratio
+(A_{i+1} - A_i) / (JC h_i) within +-1 (its linear form, |A_{i+1} - A_i| <= JC h_i, made
+IPOPT's minimum-time solves worse), and the interior velocity extremum (Eq. 17) depends on
+one interval. So are the objective terms (A_{i+1} - A_i)^2 / h_i (Eq. 15). Every Jacobian and
 Hessian is banded, and IPOPT (shipped in the casadi wheel, with MUMPS) solves the problem
 in a time that grows about linearly with K.
 
