@@ -22,10 +22,13 @@ from jerk_planner.core.constraints import exact_peaks, interior_velocity_extrema
 from jerk_planner.core.planner import (_uses_full_space, evaluate, plan, PlanStatus,
                                        proportional_intervals, SOLVER_MARGIN)
 from jerk_planner.core.planner_settings import PlannerSettings
+from jerk_planner.core.poses import load_platform, roll_trajectory
 from jerk_planner.core.problem import Anchoring, Boundary, Limits, Mode, Problem
 from jerk_planner.core.request import MotionState, plan_request
 from jerk_planner.core.spline import solve_spline
 from jerk_planner.core.sqp import SolverOptions
+from jerk_planner.core.stewart import check_reachable
+from jerk_planner.resources import config_path
 import numpy as np
 import pytest
 from test_planner import assert_within_limits_on_samples
@@ -196,3 +199,16 @@ def test_extend_time_plans_a_short_request_at_its_minimum_time():
     assert result.min_feasible_time == pytest.approx(fastest.execution_time, rel=1e-6)
     assert fastest.execution_time <= result.execution_time < fastest.execution_time + 1e-3
     assert_within_limits_on_samples(result)
+
+
+def test_a_long_path_is_solved_to_its_optimum_not_to_ipopts_acceptable_level():
+    """Solved again from its own answer, the 201-pose roll finds no lower jerk integral."""
+    geometry = load_platform(config_path('stewart_platform.yaml'))
+    _, positions, quaternions = roll_trajectory(geometry)
+    problem = Problem(check_reachable(geometry, positions, quaternions),
+                      Limits(np.full(6, 0.385), np.full(6, 3.0), np.full(6, 40.0)),
+                      execution_time=4.0)
+    first = plan(problem)
+    again = plan(problem, initial_intervals=first.spline.intervals)
+    assert first.feasible and again.feasible
+    assert again.objective >= first.objective * (1 - 1e-6)

@@ -56,10 +56,8 @@ from .spline import KnotSpline
 #: 70 ms per solve, 250 against 125 ms to build); beyond it the build would dominate
 #: (3.4 s at K = 1000).
 EXPAND_MAX_INTERVALS = 64
-#: IPOPT stops after this many iterations in a row within its acceptable tolerance (its
-#: default 15): small problems of tiny motions (a 6-interval part of a 2 deg roll) often
-#: cannot reach 1e-10 for round-off and spent those iterations, 8 of a median 17.
-ACCEPTABLE_ITERATIONS = 3
+#: IPOPT's status when it stopped at its acceptable tolerance, not its tolerance.
+ACCEPTABLE = 'Solved_To_Acceptable_Level'
 #: IPOPT outcomes after which the reduced solver would not do better.
 FINAL_FAILURES = ('Infeasible_Problem_Detected', 'User_Requested_Stop')
 
@@ -132,7 +130,6 @@ def _solver(interval_count: int, joint_count: int, max_iterations: int, toleranc
     options = {'print_time': False, 'expand': interval_count <= EXPAND_MAX_INTERVALS,
                'ipopt.print_level': 0, 'ipopt.sb': 'yes',
                'ipopt.max_iter': max_iterations, 'ipopt.tol': tolerance,
-               'ipopt.acceptable_iter': ACCEPTABLE_ITERATIONS,
                'iteration_callback': deadline}
     nlp = {'x': x, 'p': p, 'f': p[-2] * ca.sum2(terms) + p[-1] * duration, 'g': g}
     return ca.nlpsol('jerk_full_space', 'ipopt', nlp, options), deadline

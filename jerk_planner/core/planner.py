@@ -428,13 +428,28 @@ def _solve_in_full_space(model, h0, options, jerk_weight=1.0, time_weight=0.0):
     """
     Run :func:`.full_space.solve_full_space` from intervals ``h0`` (s).
 
-    Returns its result, or None when the reduced solver should run instead: IPOPT ended
+    IPOPT can stall at its acceptable level well above the optimum (the 201-pose roll at
+    T = 4 s: 29.17 m^2/s^5 after 61 iterations, 27.98 after a restart from there, which a
+    further restart confirms), so such an answer is solved once more from itself.
+
+    Returns the result, or None when the reduced solver should run instead: IPOPT ended
     neither converged nor out of time, nor (with T fixed) locally infeasible, which the
     reduced solver would not change.
     """
-    result = full_space.solve_full_space(
-        model.problem, model.spline(h0), SOLVER_MARGIN, jerk_weight, time_weight,
-        max_iterations=options.max_iterations, deadline=options.deadline)
+    def solve(intervals):
+        return full_space.solve_full_space(
+            model.problem, model.spline(intervals), SOLVER_MARGIN, jerk_weight, time_weight,
+            max_iterations=options.max_iterations, deadline=options.deadline)
+
+    def value(result):
+        return (jerk_weight * jerk_integral(model.spline(result.intervals))
+                + time_weight * result.intervals.sum())
+
+    result = solve(h0)
+    if result.message == full_space.ACCEPTABLE and not options.out_of_time:
+        again = solve(result.intervals)
+        if again.converged and value(again) <= value(result):
+            result = again
     final = full_space.FINAL_FAILURES if time_weight == 0 else ('User_Requested_Stop',)
     if result.converged or result.message in final or options.out_of_time:
         return result
