@@ -22,8 +22,9 @@ from jerk_planner.core.constraints import exact_peaks, interior_velocity_extrema
 from jerk_planner.core.planner import (_uses_full_space, evaluate, plan, PlanStatus,
                                        proportional_intervals, SOLVER_MARGIN)
 from jerk_planner.core.planner_settings import PlannerSettings
-from jerk_planner.core.poses import load_platform, roll_trajectory
+from jerk_planner.core.poses import load_platform, roll_trajectory, ros_parameters
 from jerk_planner.core.problem import Anchoring, Boundary, Limits, Mode, Problem
+from jerk_planner.core.problem_file import read_yaml
 from jerk_planner.core.request import MotionState, plan_request
 from jerk_planner.core.spline import solve_spline
 from jerk_planner.core.sqp import SolverOptions
@@ -212,3 +213,17 @@ def test_a_long_path_is_solved_to_its_optimum_not_to_ipopts_acceptable_level():
     again = plan(problem, initial_intervals=first.spline.intervals)
     assert first.feasible and again.feasible
     assert again.objective >= first.objective * (1 - 1e-6)
+
+
+def test_a_part_ipopt_finds_locally_infeasible_is_checked_by_slsqp():
+    """In parts of 4 gaps, IPOPT gave up on parts that SLSQP solves, and merged them."""
+    params = config_path('stewart_platform.yaml')
+    settings = PlannerSettings.from_parameters(ros_parameters(read_yaml(params)))
+    geometry = load_platform(params)
+    _, positions, quaternions = roll_trajectory(geometry)
+    strokes = check_reachable(geometry, positions, quaternions)
+    default = plan_request(settings, strokes, cycle=0.02)
+    reduced = plan_request(settings, strokes, cycle=0.02, options=REDUCED)
+    assert default.feasible and reduced.feasible
+    assert default.objective <= reduced.objective * (1 + 1e-6)
+    assert default.max_retiming == pytest.approx(reduced.max_retiming, abs=1e-6)

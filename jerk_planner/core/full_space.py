@@ -58,8 +58,10 @@ from .spline import KnotSpline
 EXPAND_MAX_INTERVALS = 64
 #: IPOPT's status when it stopped at its acceptable tolerance, not its tolerance.
 ACCEPTABLE = 'Solved_To_Acceptable_Level'
-#: IPOPT outcomes after which the reduced solver would not do better.
-FINAL_FAILURES = ('Infeasible_Problem_Detected', 'User_Requested_Stop')
+#: IPOPT's status when its deadline stopped it.
+STOPPED = 'User_Requested_Stop'
+#: IPOPT's status when it found the constraints locally infeasible (not a proof).
+INFEASIBLE = 'Infeasible_Problem_Detected'
 
 
 def available() -> bool:

@@ -52,6 +52,11 @@ logger = logging.getLogger(__name__)
 #: The solver aims this fraction inside every limit, so that SLSQP's round-off on active
 #: rows never shows as a sample beyond the limit; verification is strict.
 SOLVER_MARGIN = 1e-7
+#: Up to this many intervals, IPOPT's verdict that a fixed T is locally infeasible is
+#: checked by the reduced SLSQP, cheap there. The verdict is local: planning the paper's
+#: roll in parts of 4 gaps, IPOPT gave up on 8 of 52 parts that SLSQP then solved (and the
+#: merged parts that followed doubled the jerk integral, 2324 against 1327 m^2/s^5).
+INFEASIBILITY_CHECK_MAX_INTERVALS = 40
 #: A limit row joins SLSQP's subproblem once its signed ratio reaches this share of its bound.
 ACTIVE_THRESHOLD = 0.5
 
@@ -433,8 +438,8 @@ def _solve_in_full_space(model, h0, options, jerk_weight=1.0, time_weight=0.0):
     further restart confirms), so such an answer is solved once more from itself.
 
     Returns the result, or None when the reduced solver should run instead: IPOPT ended
-    neither converged nor out of time, nor (with T fixed) locally infeasible, which the
-    reduced solver would not change.
+    neither converged nor out of time, nor locally infeasible at a fixed T beyond
+    :data:`INFEASIBILITY_CHECK_MAX_INTERVALS` intervals.
     """
     def solve(intervals):
         return full_space.solve_full_space(
@@ -450,8 +455,9 @@ def _solve_in_full_space(model, h0, options, jerk_weight=1.0, time_weight=0.0):
         again = solve(result.intervals)
         if again.converged and value(again) <= value(result):
             result = again
-    final = full_space.FINAL_FAILURES if time_weight == 0 else ('User_Requested_Stop',)
-    if result.converged or result.message in final or options.out_of_time:
+    if result.converged or result.message == full_space.STOPPED or options.out_of_time or (
+            result.message == full_space.INFEASIBLE and time_weight == 0
+            and model.problem.interval_count > INFEASIBILITY_CHECK_MAX_INTERVALS):
         return result
     logger.info('full-space solve ended with %s; solving reduced', result.message)
     return None
