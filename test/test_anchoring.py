@@ -192,3 +192,13 @@ def test_an_infeasible_min_time_request_with_extend_time_is_reported_not_stretch
     result = plan_request(settings, np.array([[0.001]]), start=start)
     assert result.status is PlanStatus.INFEASIBLE, result.message
     assert result.message
+
+
+def test_a_request_for_where_the_command_already_is_says_so():
+    settings = PlannerSettings.from_parameters({
+        'joint_names': ['a'], 'limits.velocity': [1.0], 'limits.acceleration': [2.0],
+        'limits.jerk': [5.0]})
+    here = MotionState(np.array([0.1]), np.zeros(1), np.zeros(1))
+    with pytest.raises(ProblemError, match='waypoints: the only waypoint is where the '
+                                           'command already is'):
+        plan_request(settings, np.array([[0.1]]), start=here)

@@ -159,6 +159,9 @@ def plan_request(settings, waypoints, requested_time=None, start: MotionState = 
         if not np.allclose(waypoints[0], start.positions, rtol=0, atol=1e-12):
             waypoints = np.vstack([start.positions, waypoints])
             prepended = True
+    if waypoints.shape[0] < 2 and start is not None:
+        raise ProblemError('waypoints: the only waypoint is where the command already is '
+                           '(a replan after the plan reached it): nothing to plan')
     if waypoints.shape[0] < 2:
         raise ProblemError('waypoints: need at least 2 via points (or 1 after the current '
                            'position)')
