@@ -227,3 +227,32 @@ def test_a_part_ipopt_finds_locally_infeasible_is_checked_by_slsqp():
     assert default.feasible and reduced.feasible
     assert default.objective <= reduced.objective * (1 + 1e-6)
     assert default.max_retiming == pytest.approx(reduced.max_retiming, abs=1e-6)
+
+
+def test_a_minimum_time_ipopt_misses_from_the_scaled_shape_is_tried_from_a_feasible_start(
+        monkeypatch):
+    """When the first IPOPT run fails, the second starts where every limit holds."""
+    starts = []
+    solve = full_space.solve_full_space
+
+    def failing_first(problem, start, *args, **kwargs):
+        starts.append(start.intervals.copy())
+        result = solve(problem, start, *args, **kwargs)
+        if len(starts) == 1:
+            return replace(result, converged=False, message='Maximum_Iterations_Exceeded')
+        return result
+
+    monkeypatch.setattr(full_space, 'solve_full_space', failing_first)
+    moving = Boundary(np.full(6, 0.3), np.full(6, -0.5), np.full(6, -0.2), np.zeros(6))
+    problem = replace(smooth_problem(4, 1.0, boundary=moving), mode=Mode.MIN_TIME,
+                      execution_time=None)
+    result = plan(problem)
+    assert result.feasible and len(starts) == 2
+
+    def feasible(intervals):
+        return evaluate(replace(problem, mode=Mode.FIXED_TIME,
+                                execution_time=intervals.sum()), intervals).feasible
+
+    assert not feasible(starts[0]) and feasible(starts[1])
+    monkeypatch.undo()
+    assert result.execution_time == pytest.approx(plan(problem).execution_time, rel=1e-6)

@@ -619,21 +619,26 @@ def _solve_min_time(model, options):
     """
     Phase: minimise T = sum h subject to the limits.
 
-    In full space IPOPT starts from the time-scaled proportional shape (feasible or not);
-    its answer is kept when it converged and meets every limit exactly. Otherwise the
-    reduced solver runs, from a feasible start: without rest at both ends, time scaling is
-    not exact and SLSQP works on h directly; the shortest feasible iterate it evaluates is
-    kept, so the result is never longer than the feasible start.
+    In full space IPOPT starts from the time-scaled proportional shape (feasible or not),
+    then, failing that, from a feasible start; its answer is kept when it converged and
+    meets every limit exactly. Otherwise the reduced solver runs, from a feasible start:
+    without rest at both ends, time scaling is not exact and SLSQP works on h directly; the
+    shortest feasible iterate it evaluates is kept, so the result is never longer than the
+    feasible start.
     """
     problem = model.problem
     if _uses_full_space(problem, options):
         shape = proportional_intervals(problem)
-        result = _solve_in_full_space(model, shape * _scaled_minimum_time(model, shape),
-                                      options, jerk_weight=0.0, time_weight=1.0)
-        if result is not None and result.converged and _exactly_feasible(
-                model.spline(result.intervals), problem):
-            return result.intervals, SqpResult(result.intervals, True, result.iterations,
-                                               f'IPOPT: {result.message}')
+        scaled = shape * _scaled_minimum_time(model, shape)
+        found = _minimum_time_in_full_space(model, scaled, options)
+        if found is None and not options.out_of_time:
+            # From a start that meets every limit IPOPT converged in 4 of the 6 cases where
+            # it had not from the scaled shape (30 start-in-motion requests of the node).
+            feasible = _feasible_start(model)
+            if feasible is not None and not np.allclose(feasible, scaled):
+                found = _minimum_time_in_full_space(model, feasible, options)
+        if found is not None:
+            return found
     if problem.boundary.is_at_rest:
         return _solve_min_time_at_rest(model, options)
     h0 = _feasible_start(model)
@@ -656,6 +661,16 @@ def _solve_min_time(model, options):
         h0 / scale, options)
     objective(result.x)
     return best['intervals'], result
+
+
+def _minimum_time_in_full_space(model, start, options):
+    """Return IPOPT's minimum-time intervals and result from ``start``, or None if unverified."""
+    result = _solve_in_full_space(model, start, options, jerk_weight=0.0, time_weight=1.0)
+    if result is None or not result.converged or not _exactly_feasible(
+            model.spline(result.intervals), model.problem):
+        return None
+    return result.intervals, SqpResult(result.intervals, True, result.iterations,
+                                       f'IPOPT: {result.message}')
 
 
 def _round_up_to_period(model, intervals):
