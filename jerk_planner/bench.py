@@ -39,6 +39,10 @@ from .report import table
 from .resources import config_path
 
 
+#: The reduced formulation (SLSQP over h with exact gradients), run beside the default.
+REDUCED = SolverOptions(formulation='reduced')
+
+
 def smooth_problem(point_count: int, joint_count: int = 6, seed: int = 0,
                    minimum_time: bool = True, time_factor: float = 1.5,
                    limits=(1.0, 2.0, 5.0), boundary=None) -> Problem:
@@ -80,13 +84,12 @@ def solver_rows(repeats: int):
     """
     problems = [('Case A', load_problem(config_path('gasparetto_6dof.yaml')))]
     problems += [(f'random K={k}', smooth_problem(k)) for k in (4, 10, 30)]
-    reduced_options = SolverOptions(formulation='reduced')
     fd_options = SolverOptions(finite_differences=True)
     rows = []
     for name, problem in problems:
         plan(problem)
         ours_time, ours = _median_time(lambda: plan(problem), repeats)
-        reduced_time, reduced = _median_time(lambda: plan(problem, options=reduced_options),
+        reduced_time, reduced = _median_time(lambda: plan(problem, options=REDUCED),
                                              repeats)
         fd_time, fd = _median_time(lambda: plan(problem, options=fd_options),
                                    max(1, repeats // 2))
@@ -132,7 +135,7 @@ def scale_rows(repeats: int = 3):
                                            / np.log(k / previous['via_points']))
         if k <= REDUCED_MAX_POINTS:
             reduced_s, reduced = _median_time(
-                lambda: plan(problem, options=SolverOptions(formulation='reduced')), 1)
+                lambda: plan(problem, options=REDUCED), 1)
             row.update(reduced_s=reduced_s, reduced_objective=reduced.objective,
                        reduced_status=reduced.status.value,
                        relative_difference=(cold.objective - reduced.objective)

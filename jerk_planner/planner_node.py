@@ -456,6 +456,12 @@ class PlannerNode(Node):
         for _ in range(MAX_PLANNING_ATTEMPTS):
             started = time.monotonic()
             stamp, start = self._takeover(settings, lead)
+            if (start is None and self._running is None and self._state_reader is not None
+                    and request.waypoints.shape[0] < 2):
+                raise ProblemError(
+                    'waypoints: a single waypoint needs the current position, and no servo '
+                    f"state arrived on {self.get_parameter('state_topic').value} within "
+                    f'{STATE_DISCOVERY_TIME:g} s of start-up; send the start as well')
             if self._running is None and start is not None and np.allclose(
                     request.waypoints[0], start.positions, rtol=0, atol=SERVO_STATE_SNAP) and (
                     not np.any(start.velocities) and not np.any(start.accelerations)):

@@ -64,6 +64,7 @@ STOPPED = 'User_Requested_Stop'
 INFEASIBLE = 'Infeasible_Problem_Detected'
 
 
+@functools.lru_cache(maxsize=1)
 def available() -> bool:
     """Whether casadi (and with it IPOPT) is installed."""
     return importlib.util.find_spec('casadi') is not None

@@ -468,9 +468,14 @@ def _solve_fixed_time(model, duration, h0, options):
     if _uses_full_space(model.problem, options):
         result = _solve_in_full_space(model, h0, options)
         if result is not None:
-            return SqpResult(result.intervals / duration, result.converged, result.iterations,
-                             f'IPOPT: {result.message}')
+            return _as_sqp_result(result, duration)
     return _solve_jerk_at_time(model, duration, h0, options)
+
+
+def _as_sqp_result(result, scale=1.0) -> SqpResult:
+    """Return an IPOPT result in the reduced solver's terms: x = intervals / ``scale``."""
+    return SqpResult(result.intervals / scale, result.converged, result.iterations,
+                     f'IPOPT: {result.message}')
 
 
 def _solve_minimax_ratio(model, duration, h0, options):
@@ -498,6 +503,12 @@ def _solve_minimax_ratio(model, duration, h0, options):
         lambda y0, rows: minimize_sqp(objective, y0, lower, _stacked(rows, anchor_inequality),
                                       equality, options),
         np.concatenate([h0 / scale, [start_ratio]]), options)
+
+
+def _scaled_shape(model):
+    """Return the proportional shape (paper Eq. 20) at its time-scaling minimum T, s."""
+    shape = proportional_intervals(model.problem)
+    return shape * _scaled_minimum_time(model, shape)
 
 
 def _feasible_start(model):
@@ -628,8 +639,7 @@ def _solve_min_time(model, options):
     """
     problem = model.problem
     if _uses_full_space(problem, options):
-        shape = proportional_intervals(problem)
-        scaled = shape * _scaled_minimum_time(model, shape)
+        scaled = _scaled_shape(model)
         found = _minimum_time_in_full_space(model, scaled, options)
         if found is None and not options.out_of_time:
             # From a start that meets every limit IPOPT converged in 4 of the 6 cases where
@@ -669,8 +679,7 @@ def _minimum_time_in_full_space(model, start, options):
     if result is None or not result.converged or not _exactly_feasible(
             model.spline(result.intervals), model.problem):
         return None
-    return result.intervals, SqpResult(result.intervals, True, result.iterations,
-                                       f'IPOPT: {result.message}')
+    return result.intervals, _as_sqp_result(result)
 
 
 def _round_up_to_period(model, intervals):
@@ -702,13 +711,11 @@ def _solve_time_jerk(model, options):
     weights = problem.weights
     h0 = _feasible_start(model)
     if _uses_full_space(problem, options):
-        shape = proportional_intervals(problem)
-        start = shape * _scaled_minimum_time(model, shape) if h0 is None else h0
+        start = _scaled_shape(model) if h0 is None else h0
         result = _solve_in_full_space(model, 1.5 * start, options, weights.jerk,
                                       weights.time)
         if result is not None and result.converged:
-            return result.intervals, SqpResult(result.intervals, True, result.iterations,
-                                               f'IPOPT: {result.message}')
+            return result.intervals, _as_sqp_result(result)
     if h0 is None:
         return None, None
     h0 = h0 * 1.5
@@ -758,8 +765,7 @@ def _infeasible_fixed_time(model, duration, h0, iterations, started, options):
     h *= duration / h.sum()
     # SLSQP far from any feasible point can end worse than it started (a 10-point case at
     # 0.3 x its minimum T ended at 1.8e7 x the jerk limit): the start is then the answer.
-    if not (np.all(np.isfinite(h)) and np.all(h >= problem.min_interval * (1 - 1e-6))) or (
-            _worst_ratio(model, h) > _worst_ratio(model, h0)):
+    if not _usable(problem, h) or _worst_ratio(model, h) > _worst_ratio(model, h0):
         h = h0
     spline = model.spline(h)
     ratios = exact_peaks(spline, problem.limits)
@@ -795,6 +801,12 @@ def _infeasible_fixed_time(model, duration, h0, iterations, started, options):
                f'{ratio:.3f} x the limit ({peak:.6g} > {limit_value:.6g}); {minimum}')
     return _finish(problem, spline, PlanStatus.INFEASIBLE, iterations, started, message,
                    min_feasible_time=t_min, best_ratio=ratio)
+
+
+def _usable(problem: Problem, intervals) -> bool:
+    """Whether a solver's intervals are finite and at least ``min_interval`` (to round-off)."""
+    return bool(np.all(np.isfinite(intervals))
+                and np.all(intervals >= problem.min_interval * (1 - 1e-6)))
 
 
 def _worst_ratio(model, intervals) -> float:
@@ -859,8 +871,7 @@ def _plan(problem: Problem, initial_intervals, options: SolverOptions) -> Plan:
         h0 *= duration / h0.sum()
         result = _solve_fixed_time(model, duration, h0, options)
         h = result.x * duration
-        if not (np.all(np.isfinite(h)) and np.all(h >= problem.min_interval * (1 - 1e-6))
-                and abs(h.sum() - duration) <= 1e-6 * duration):
+        if not (_usable(problem, h) and abs(h.sum() - duration) <= 1e-6 * duration):
             h = h0
         spline = model.spline(h)
         if _exactly_feasible(spline, problem):

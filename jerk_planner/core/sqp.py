@@ -86,10 +86,10 @@ class SolverOptions:
         iterate (and a run that starts later returns its start at once); the planner then
         verifies that iterate like any other, so a late answer is never an unverified one.
     formulation : str
-        How a free ``fixed_time`` problem is solved: ``'reduced'`` (SLSQP over h, the rest
-        of this module), ``'full_space'`` (IPOPT over h and the knot states,
-        :mod:`.full_space`), or ``'auto'``: full space from
-        :data:`.full_space.FULL_SPACE_MIN_INTERVALS` intervals on, when casadi is installed.
+        How a problem without anchoring is solved, in every mode: ``'reduced'`` (SLSQP
+        over h, the rest of this module), ``'full_space'`` (IPOPT over h and the knot
+        states, :mod:`.full_space`, with SLSQP as its fallback), or ``'auto'``: full space
+        when casadi is installed. Finite differences and anchoring always use SLSQP.
 
     """
 
