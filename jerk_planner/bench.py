@@ -238,10 +238,10 @@ def _latency_rows(requests: int, arguments):
                                           *arguments], env, work / 'planner.log')
     client = Client(decode_plans=False)
     from trajectory_msgs.msg import JointTrajectory
-    from .planner_node import LATCHED
+    from .planner_node import TRAJECTORY_QOS
     arrivals = []
     client.node.create_subscription(JointTrajectory, '/jerk_planner/joint_trajectory',
-                                    lambda _: arrivals.append(time.perf_counter()), LATCHED,
+                                    lambda _: arrivals.append(time.perf_counter()), TRAJECTORY_QOS,
                                     raw=True)
     rows = []
     try:

@@ -53,7 +53,7 @@ from trajectory_msgs.msg import JointTrajectory
 from .core.execution import TrajectoryExecutor
 from .core.servo_model import ActuatorParameters, ServoModel
 from .messages import diagnostic_status, NANOSECONDS, sampled_trajectory
-from .planner_node import LATCHED
+from .planner_node import LATCHED, TRAJECTORY_QOS
 from .servo_log import open_servo_bag, RAW_TOPICS, TRAJECTORY_TOPIC, write_step
 
 
@@ -104,7 +104,7 @@ class MockServoNode(Node):
         self.trajectories_received = 0
         self.samples_logged = 0
         self.create_subscription(JointTrajectory, TRAJECTORY_TOPIC, self._on_trajectory,
-                                 LATCHED, raw=True)
+                                 TRAJECTORY_QOS, raw=True)
         for topic, typename in RAW_TOPICS:
             message_type = {'geometry_msgs/msg/PoseArray': PoseArray,
                             'trajectory_msgs/msg/JointTrajectory': JointTrajectory,

@@ -299,11 +299,11 @@ def test_bad_request_is_rejected_and_the_last_plan_stays(nodes):
                       'the rejection (diagnostics of an earlier plan may come first)')
     late = []
     from trajectory_msgs.msg import JointTrajectory
-    from jerk_planner.planner_node import LATCHED
+    from jerk_planner.planner_node import TRAJECTORY_QOS
     nodes.client.node.create_subscription(JointTrajectory, '/jerk_planner/joint_trajectory',
-                                          late.append, LATCHED)
-    nodes.client.wait(lambda: late, WAIT, 'the latched plan for a late subscriber')
-    assert late[0].header.stamp == last.header.stamp
+                                          late.append, TRAJECTORY_QOS)
+    nodes.client.wait(lambda: late and late[-1].header.stamp == last.header.stamp, WAIT,
+                      'the last plan, newest last, for a late subscriber')
     assert len(nodes.client.plans) == plans
 
 
@@ -344,14 +344,14 @@ def test_replanning_mid_motion_keeps_the_command_continuous(nodes):
 def test_servo_refuses_a_trajectory_that_would_jump(nodes):
     """E.g. from a restarted planner that does not know where the servo is."""
     from jerk_planner.cdr import encode_joint_trajectory
-    from jerk_planner.planner_node import LATCHED
+    from jerk_planner.planner_node import TRAJECTORY_QOS
     from trajectory_msgs.msg import JointTrajectory
     client = nodes.client
     client.wait(lambda: client.servo.get('state') == 'idle', WAIT, 'the servo to hold')
     held = np.array(client.plans[-1].points[-1].positions)
     refused = int(client.servo.get('trajectories_refused', 0))
     publisher = client.node.create_publisher(JointTrajectory, '/jerk_planner/joint_trajectory',
-                                             LATCHED)
+                                             TRAJECTORY_QOS)
     client.wait(lambda: publisher.get_subscription_count() > 1, WAIT, 'the servo')
     start = client.node.get_clock().now().nanoseconds + 200_000_000
     far = np.tile(held + 0.005, (101, 1))

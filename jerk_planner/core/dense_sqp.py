@@ -1,0 +1,183 @@
+# Copyright 2026 jerk_planner developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The reduced problem (paper Eq. 13-19 over the intervals h alone) with exact Hessians, by SQP.
+
+For a few via points the reduced problem is small and dense: K intervals, about 4 N K limit
+rows. Here the whole of it is one casadi expression: the continuity system of paper Eq. 4-8
+is solved symbolically (the Thomas algorithm on its tridiagonal matrix, which is
+diagonally dominant except next to a virtual knot when h_0 or h_{K-1} is several times its
+neighbour; the planner solves the spline again with LAPACK and verifies it), so casadi
+differentiates objective and limit rows twice, exactly. casadi's ``sqpmethod`` solves it
+with the dense active-set QP solver DAQP. This is the paper's own method, SQP over h, with
+an exact Hessian of the Lagrangian in place of a quasi-Newton one: on the paper's Case A it
+converges in 6-7 iterations and 0.8 ms, where IPOPT in full space (:mod:`.full_space`)
+takes 13 iterations and 4.4 ms, most of them IPOPT's own overhead per iteration.
+
+The rows are the ones of :mod:`.constraints` and :mod:`.full_space`: velocity at the
+interior knots (Eq. 16) and at each interval's stationary point (Eq. 17), acceleration at the
+interior knots (Eq. 18) and the jerk of each interval (Eq. 19), each divided by its limit.
+"""
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+
+from .full_space import NlpResult
+from .problem import Problem
+
+#: Above this many intervals the expressions (every row depends on every h) make each
+#: iteration slower than IPOPT's in full space.
+DENSE_MAX_INTERVALS = 16
+
+
+def _spline_expressions(h, waypoints, boundary):
+    """
+    Knot positions and accelerations of the virtual-knot spline (paper Eq. 4-8), symbolic.
+
+    ``h`` is (K, 1), ``waypoints`` (K - 1, N), ``boundary`` the rows (1, N) of start and
+    end velocity and acceleration. Follows :func:`.spline.solve_spline`.
+    """
+    import casadi as ca
+    count = h.numel()
+    start_velocity, start_acceleration, end_velocity, end_acceleration = boundary
+    first, last = h[0], h[count - 1]
+    c_s = waypoints[0, :] + first * start_velocity + first**2 * start_acceleration / 3
+    c_e = waypoints[-1, :] - last * end_velocity + last**2 * end_acceleration / 3
+    beta_s, beta_e = first**2 / 6, last**2 / 6
+    known = ca.vertcat(waypoints[0, :], c_s, waypoints[1:-1, :], c_e, waypoints[-1, :])
+    m = count - 1
+    diagonal = [2 * (h[r] + h[r + 1]) for r in range(m)]
+    upper = [h[r + 1] for r in range(m - 1)]
+    lower = [h[r + 1] for r in range(m - 1)]
+    diagonal[0] += 6 * (1 / first + 1 / h[1]) * beta_s
+    diagonal[m - 1] += 6 * (1 / last + 1 / h[count - 2]) * beta_e
+    if m > 1:
+        lower[0] -= 6 / h[1] * beta_s
+        upper[m - 2] -= 6 / h[count - 2] * beta_e
+    rhs = [6 / h[r] * known[r, :] - (6 / h[r] + 6 / h[r + 1]) * known[r + 1, :]
+           + 6 / h[r + 1] * known[r + 2, :] for r in range(m)]
+    rhs[0] -= first * start_acceleration
+    rhs[m - 1] -= last * end_acceleration
+    ratios, reduced = [None] * m, [None] * m
+    pivot = diagonal[0]
+    reduced[0] = rhs[0] / pivot
+    for r in range(1, m):
+        ratios[r - 1] = upper[r - 1] / pivot
+        pivot = diagonal[r] - lower[r - 1] * ratios[r - 1]
+        reduced[r] = (rhs[r] - lower[r - 1] * reduced[r - 1]) / pivot
+    interior = [None] * m
+    interior[m - 1] = reduced[m - 1]
+    for r in range(m - 2, -1, -1):
+        interior[r] = reduced[r] - ratios[r] * interior[r + 1]
+    accelerations = ca.vertcat(start_acceleration, *interior, end_acceleration)
+    positions = ca.vertcat(waypoints[0, :], c_s + beta_s * interior[0], waypoints[1:-1, :],
+                           c_e + beta_e * interior[-1], waypoints[-1, :])
+    return positions, accelerations
+
+
+@functools.lru_cache(maxsize=32)
+def _solver(interval_count: int, joint_count: int, max_iterations: int, tolerance: float):
+    """
+    Build the SQP solver for one problem size, once: the problem's data come as parameters.
+
+    Parameters p: the via points (column-major), start and end velocity and acceleration,
+    the velocity, acceleration and jerk limits (N each), and the weights of the jerk
+    integral and of T in the objective.
+    """
+    import casadi as ca
+    count, n = interval_count, joint_count
+    h = ca.SX.sym('h', count)
+    waypoints = ca.SX.sym('waypoints', count - 1, n)
+    rows = [ca.SX.sym(name, 1, n) for name in (
+        'start_velocity', 'start_acceleration', 'end_velocity', 'end_acceleration',
+        'velocity_limit', 'acceleration_limit', 'jerk_limit')]
+    weights = ca.SX.sym('weights', 2)
+    velocity_limit, acceleration_limit, jerk_limit = rows[4:]
+    positions, accelerations = _spline_expressions(h, waypoints, rows[:4])
+    durations = ca.repmat(h, 1, n)
+    start = accelerations[:-1, :]
+    step = accelerations[1:, :] - start
+    velocities = ((positions[1:, :] - positions[:-1, :]) / durations
+                  - durations * (2 * start + accelerations[1:, :]) / 6)
+    # Stationary point of the velocity (Eq. 17): A(t*) = 0, clipped to the interval.
+    offset = ca.fmin(ca.fmax(ca.if_else(step != 0, -start * durations / step, 0), 0),
+                     durations)
+    extremum = velocities + start * offset + step * offset**2 / (2 * durations)
+    g = ca.vertcat(
+        ca.sum1(h),
+        ca.vec(velocities[1:, :] / ca.repmat(velocity_limit, count - 1, 1)),
+        ca.vec(accelerations[1:-1, :] / ca.repmat(acceleration_limit, count - 1, 1)),
+        ca.vec(step / durations / ca.repmat(jerk_limit, count, 1)),
+        ca.vec(extremum / ca.repmat(velocity_limit, count, 1)))
+    jerk = ca.sum1(ca.sum2(step**2) / h)
+    p = ca.vertcat(ca.vec(waypoints), *(row.T for row in rows), weights)
+    options = {'qpsol': 'daqp', 'qpsol_options': {'error_on_fail': False},
+               'convexify_strategy': 'eigen-clip', 'elastic_mode': True, 'max_iter': max_iterations,
+               'tol_pr': tolerance, 'tol_du': tolerance, 'error_on_fail': False,
+               'print_header': False, 'print_iteration': False, 'print_status': False,
+               'print_time': False}
+    nlp = {'x': h, 'p': p, 'f': weights[0] * jerk + weights[1] * ca.sum1(h), 'g': g}
+    return ca.nlpsol('jerk_dense_sqp', 'sqpmethod', nlp, options)
+
+
+def forget_solvers():
+    """Drop every cached solver, so that the next solve of each size builds its own."""
+    _solver.cache_clear()
+
+
+def solve_dense(problem: Problem, intervals, reference: float, margin: float,
+                jerk_weight: float = 1.0, time_weight: float = 0.0,
+                max_iterations: int = 200, tolerance: float = 1e-10) -> NlpResult:
+    """
+    Minimise k_J * jerk integral + k_T * T subject to the limits (paper Eq. 13-19) by SQP.
+
+    Parameters
+    ----------
+    problem : Problem
+        A problem without anchoring, with at most :data:`DENSE_MAX_INTERVALS` intervals.
+    intervals : ndarray, shape (K,)
+        The start (s); with ``time_weight`` 0 (``fixed_time``) its sum is T.
+    reference : float
+        The objective's value at the start, which it is divided by.
+    margin, jerk_weight, time_weight, max_iterations, tolerance
+        As for :func:`.full_space.solve_full_space`; the tolerance applies to both primal
+        and dual infeasibility.
+
+    """
+    count = problem.interval_count
+    boundary, limits = problem.boundary, problem.limits
+    duration = float(np.sum(intervals))
+    parameters = np.concatenate([
+        problem.waypoints.ravel(order='F'), boundary.start_velocity,
+        boundary.start_acceleration, boundary.end_velocity, boundary.end_acceleration,
+        limits.velocity, limits.acceleration, limits.jerk,
+        [jerk_weight / reference, time_weight / reference]])
+    solver = _solver(count, problem.joint_count, max_iterations, tolerance)
+    shrink = 1 - margin
+    rows = solver.size_out('g')[0] - 1
+    total = [duration, duration] if time_weight == 0 else [0.0, np.inf]
+    result = solver(x0=intervals, p=parameters, lbx=np.full(count, problem.min_interval),
+                    ubx=np.full(count, np.inf), lbg=np.concatenate([total[:1], np.full(rows, -shrink)]),
+                    ubg=np.concatenate([total[1:], np.full(rows, shrink)]))
+    intervals = np.asarray(result['x']).ravel()
+    try:
+        stats = solver.stats()
+    except RuntimeError:
+        # sqpmethod leaves its status unset when a QP fails (casadi 3.8).
+        return NlpResult(intervals, False, -1, 'QP failed')
+    return NlpResult(intervals, bool(stats['success']), int(stats['iter_count']),
+                     str(stats['return_status']))
