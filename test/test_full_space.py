@@ -19,7 +19,7 @@ import time
 from jerk_planner import bench
 from jerk_planner.core import full_space
 from jerk_planner.core.constraints import exact_peaks, interior_velocity_extrema
-from jerk_planner.core.planner import (_uses_full_space, evaluate, plan, PlanStatus,
+from jerk_planner.core.planner import (_uses_casadi, evaluate, plan, PlanStatus,
                                        proportional_intervals, SOLVER_MARGIN)
 from jerk_planner.core.planner_settings import PlannerSettings
 from jerk_planner.core.poses import load_platform, roll_trajectory, ros_parameters
@@ -98,14 +98,14 @@ def test_plan_in_full_space_matches_its_own_solver():
     assert result.objective == pytest.approx(full_space_plan(problem).objective, rel=1e-9)
 
 
-def test_auto_uses_full_space_for_free_fixed_time_problems_only():
+def test_auto_uses_casadi_for_free_fixed_time_problems_only():
     problem = smooth_problem(10, 1.5)
     anchored = replace(problem, anchoring=Anchoring(
         np.linspace(0, problem.execution_time, 10), tolerance=0.01))
-    assert _uses_full_space(problem, SolverOptions()) is full_space.available()
-    assert not _uses_full_space(anchored, SolverOptions())
-    assert not _uses_full_space(problem, SolverOptions(finite_differences=True))
-    assert not _uses_full_space(problem, REDUCED)
+    assert _uses_casadi(problem, SolverOptions()) is full_space.available()
+    assert not _uses_casadi(anchored, SolverOptions())
+    assert not _uses_casadi(problem, SolverOptions(finite_differences=True))
+    assert not _uses_casadi(problem, REDUCED)
 
 
 def test_past_its_deadline_the_start_is_returned_and_verified():
@@ -246,7 +246,7 @@ def test_a_minimum_time_ipopt_misses_from_the_scaled_shape_is_tried_from_a_feasi
     moving = Boundary(np.full(6, 0.3), np.full(6, -0.5), np.full(6, -0.2), np.zeros(6))
     problem = replace(smooth_problem(4, 1.0, boundary=moving), mode=Mode.MIN_TIME,
                       execution_time=None)
-    result = plan(problem)
+    result = plan(problem, options=FULL_SPACE)
     assert result.feasible and len(starts) == 2
 
     def feasible(intervals):

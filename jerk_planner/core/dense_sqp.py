@@ -126,7 +126,7 @@ def _solver(interval_count: int, joint_count: int, max_iterations: int, toleranc
     jerk = ca.sum1(ca.sum2(step**2) / h)
     p = ca.vertcat(ca.vec(waypoints), *(row.T for row in rows), weights)
     options = {'qpsol': 'daqp', 'qpsol_options': {'error_on_fail': False},
-               'convexify_strategy': 'eigen-clip', 'elastic_mode': True, 'max_iter': max_iterations,
+               'convexify_strategy': 'eigen-clip', 'max_iter': max_iterations,
                'tol_pr': tolerance, 'tol_du': tolerance, 'error_on_fail': False,
                'print_header': False, 'print_iteration': False, 'print_status': False,
                'print_time': False}
@@ -171,7 +171,8 @@ def solve_dense(problem: Problem, intervals, reference: float, margin: float,
     rows = solver.size_out('g')[0] - 1
     total = [duration, duration] if time_weight == 0 else [0.0, np.inf]
     result = solver(x0=intervals, p=parameters, lbx=np.full(count, problem.min_interval),
-                    ubx=np.full(count, np.inf), lbg=np.concatenate([total[:1], np.full(rows, -shrink)]),
+                    ubx=np.full(count, np.inf),
+                    lbg=np.concatenate([total[:1], np.full(rows, -shrink)]),
                     ubg=np.concatenate([total[1:], np.full(rows, shrink)]))
     intervals = np.asarray(result['x']).ravel()
     try:

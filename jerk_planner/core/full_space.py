@@ -71,8 +71,8 @@ def available() -> bool:
 
 
 @dataclass(frozen=True)
-class FullSpaceResult:
-    """IPOPT's outcome: the intervals (s), whether it converged, iterations, its status."""
+class NlpResult:
+    """A casadi solver's outcome: the intervals (s), whether it converged, iterations, status."""
 
     intervals: np.ndarray
     converged: bool
@@ -221,7 +221,7 @@ def _state_bounds(problem: Problem, spline_margin: float):
 def solve_full_space(problem: Problem, start: KnotSpline, margin: float,
                      jerk_weight: float = 1.0, time_weight: float = 0.0,
                      max_iterations: int = 3000, tolerance: float = 1e-10,
-                     deadline: float | None = None) -> FullSpaceResult:
+                     deadline: float | None = None) -> NlpResult:
     """
     Minimise k_J * jerk integral + k_T * T subject to the limits (paper Eq. 13-19).
 
@@ -256,7 +256,7 @@ def solve_full_space(problem: Problem, start: KnotSpline, margin: float,
     parameters = np.concatenate([scale, problem.limits.velocity, problem.limits.jerk,
                                  [jerk_weight / reference, time_weight / reference]])
     if deadline is not None and time.perf_counter() >= deadline:
-        return FullSpaceResult(start.intervals, False, 0, 'stopped at the deadline')
+        return NlpResult(start.intervals, False, 0, 'stopped at the deadline')
     solver, stop = _solver(count, n, max_iterations, tolerance)
     stop.deadline = deadline
     scaled = scale[:, None]
@@ -275,5 +275,5 @@ def solve_full_space(problem: Problem, start: KnotSpline, margin: float,
     result = solver(**arguments)
     stats = solver.stats()
     intervals = np.asarray(result['x'][:count]).ravel()
-    return FullSpaceResult(intervals, bool(stats['success']), int(stats['iter_count']),
-                           str(stats['return_status']))
+    return NlpResult(intervals, bool(stats['success']), int(stats['iter_count']),
+                     str(stats['return_status']))

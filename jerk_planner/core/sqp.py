@@ -59,7 +59,7 @@ class IntervalModel:
             self._sensitivity = spline_sensitivity(self._spline, self.problem.boundary)
 
 
-FORMULATIONS = ('auto', 'reduced', 'full_space')
+FORMULATIONS = ('auto', 'reduced', 'dense_sqp', 'full_space')
 
 
 @dataclass(frozen=True)
@@ -88,8 +88,11 @@ class SolverOptions:
     formulation : str
         How a problem without anchoring is solved, in every mode: ``'reduced'`` (SLSQP
         over h, the rest of this module), ``'full_space'`` (IPOPT over h and the knot
-        states, :mod:`.full_space`, with SLSQP as its fallback), or ``'auto'``: full space
-        when casadi is installed. Finite differences and anchoring always use SLSQP.
+        states, :mod:`.full_space`, with SLSQP as its fallback), ``'dense_sqp'`` (SQP
+        with an exact Hessian over h, :mod:`.dense_sqp`, then full space, then SLSQP), or
+        ``'auto'``: when casadi is installed, ``'dense_sqp'`` up to
+        :data:`.dense_sqp.DENSE_MAX_INTERVALS` intervals and ``'full_space'`` beyond.
+        Finite differences and anchoring always use SLSQP.
 
     """
 

@@ -1,0 +1,129 @@
+# Copyright 2026 jerk_planner developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The dense SQP (reduced problem, exact Hessian) solves the same problem as the others (#6)."""
+from dataclasses import replace
+
+from jerk_planner.core import dense_sqp, full_space
+from jerk_planner.core.constraints import exact_peaks
+from jerk_planner.core.objective import jerk_integral
+from jerk_planner.core.planner import (_uses_dense_sqp, plan, PlanStatus,
+                                       proportional_intervals, SOLVER_MARGIN)
+from jerk_planner.core.problem import Boundary, Mode
+from jerk_planner.core.problem_file import load_problem
+from jerk_planner.core.spline import solve_spline
+from jerk_planner.core.sqp import SolverOptions
+from jerk_planner.resources import config_path
+import numpy as np
+import pytest
+from test_full_space import smooth_problem
+from test_planner import assert_within_limits_on_samples
+
+REDUCED = SolverOptions(formulation='reduced')
+FULL_SPACE = SolverOptions(formulation='full_space')
+DENSE = SolverOptions(formulation='dense_sqp')
+MOVING = Boundary(np.full(6, 0.3), np.full(6, -0.5), np.full(6, -0.2), np.zeros(6))
+
+
+@pytest.mark.parametrize('skew', [1.0, 8.0, 1 / 8])
+def test_the_symbolic_spline_is_the_lapack_one(skew):
+    """Thomas without pivoting, also where h_0 is 8x its neighbour (not diagonally dominant)."""
+    import casadi as ca
+    rng = np.random.default_rng(3)
+    waypoints = rng.normal(size=(6, 3))
+    boundary = Boundary(*(rng.normal(size=3) for _ in range(4)))
+    intervals = rng.uniform(0.5, 1.5, 7)
+    intervals[0] *= skew
+    h = ca.SX.sym('h', 7)
+    rows = [ca.DM(row[None, :]) for row in (
+        boundary.start_velocity, boundary.start_acceleration, boundary.end_velocity,
+        boundary.end_acceleration)]
+    positions, accelerations = dense_sqp._spline_expressions(h, ca.DM(waypoints), rows)
+    symbolic = ca.Function('spline', [h], [positions, accelerations])(intervals)
+    spline = solve_spline(waypoints, intervals, boundary)
+    np.testing.assert_allclose(np.asarray(symbolic[0]), spline.positions, rtol=1e-12,
+                               atol=1e-12)
+    np.testing.assert_allclose(np.asarray(symbolic[1]), spline.accelerations, rtol=1e-10,
+                               atol=1e-10)
+
+
+@pytest.mark.parametrize('point_count, time_factor, boundary', [
+    (3, 1.0, None), (4, 0.8, None), (8, 1.3, MOVING), (12, 0.9, MOVING), (15, 1.0, None)])
+def test_the_dense_sqp_reaches_the_objective_of_slsqp_and_ipopt(point_count, time_factor,
+                                                                boundary):
+    problem = smooth_problem(point_count, time_factor, boundary=boundary)
+    h0 = proportional_intervals(problem, problem.execution_time)
+    dense = dense_sqp.solve_dense(problem, h0, jerk_integral(
+        solve_spline(problem.waypoints, h0, problem.boundary)), SOLVER_MARGIN)
+    assert dense.converged, dense.message
+    result = plan(problem, options=DENSE)
+    np.testing.assert_allclose(result.spline.intervals, dense.intervals)
+    assert result.status is PlanStatus.OK
+    assert_within_limits_on_samples(result)
+    for other in (plan(problem, options=REDUCED), plan(problem, options=FULL_SPACE)):
+        assert other.status is PlanStatus.OK
+        assert result.objective == pytest.approx(other.objective, rel=1e-6)
+
+
+def test_the_paper_case_a_converges_in_a_few_iterations():
+    """Exact second derivatives: 6-7 SQP iterations where IPOPT takes 13."""
+    problem = load_problem(config_path('gasparetto_6dof.yaml'))
+    result = plan(problem)
+    assert result.status is PlanStatus.OK and result.iterations <= 10
+    assert result.objective == pytest.approx(plan(problem, options=FULL_SPACE).objective,
+                                             rel=1e-9)
+
+
+@pytest.mark.parametrize('mode', [Mode.MIN_TIME, Mode.TIME_JERK])
+def test_free_time_modes_agree_with_ipopt(mode):
+    problem = replace(smooth_problem(6, 1.0, boundary=MOVING), mode=mode,
+                      execution_time=None)
+    dense, full = plan(problem, options=DENSE), plan(problem, options=FULL_SPACE)
+    assert dense.status is PlanStatus.OK and full.status is PlanStatus.OK
+    assert dense.execution_time == pytest.approx(full.execution_time, rel=1e-6)
+    assert dense.objective == pytest.approx(full.objective, rel=1e-6)
+    if mode is Mode.MIN_TIME:
+        # A limit is active, up to the rounding of T to the servo period.
+        ratio = exact_peaks(dense.spline, problem.limits).ratios.max()
+        assert ratio == pytest.approx(1, abs=1e-3) and ratio <= 1
+
+
+def test_auto_uses_the_dense_sqp_for_a_few_intervals_only():
+    small = smooth_problem(dense_sqp.DENSE_MAX_INTERVALS - 1, 1.0)
+    large = smooth_problem(dense_sqp.DENSE_MAX_INTERVALS, 1.0)
+    assert small.interval_count == dense_sqp.DENSE_MAX_INTERVALS
+    assert _uses_dense_sqp(small, SolverOptions())
+    assert not _uses_dense_sqp(large, SolverOptions())
+    assert not _uses_dense_sqp(small, FULL_SPACE)
+    assert _uses_dense_sqp(large, DENSE)
+
+
+def test_a_failed_dense_solve_falls_back_to_ipopt(monkeypatch):
+    problem = smooth_problem(6, 1.0)
+    calls = []
+    solve_full_space = full_space.solve_full_space
+
+    def failing(problem, intervals, *args, **kwargs):
+        return full_space.NlpResult(intervals, False, -1, 'QP failed')
+
+    def counted(*args, **kwargs):
+        calls.append(1)
+        return solve_full_space(*args, **kwargs)
+
+    monkeypatch.setattr(dense_sqp, 'solve_dense', failing)
+    monkeypatch.setattr(full_space, 'solve_full_space', counted)
+    result = plan(problem)
+    assert result.status is PlanStatus.OK and calls
+    monkeypatch.undo()
+    assert result.objective == pytest.approx(plan(problem).objective, rel=1e-6)
