@@ -16,6 +16,7 @@
 from jerk_planner.core.constraints import limit_ratio_jacobian, limit_ratios
 from jerk_planner.core.objective import jerk_integral, jerk_integral_gradient
 from jerk_planner.core.problem import Boundary, Limits
+from jerk_planner.core.sampling import sample, sampled_peaks
 from jerk_planner.core.spline import solve_spline, spline_sensitivity
 import numpy as np
 import pytest
@@ -126,3 +127,21 @@ def test_objective_and_constraint_gradients_match_finite_differences(point_count
         lambda h: limit_ratios(solve_spline(waypoints, h, boundary), limits), intervals)
     np.testing.assert_allclose(limit_ratio_jacobian(spline, sensitivity, limits),
                                numeric_rows, atol=1e-6 * (1 + np.abs(numeric_rows).max()))
+
+
+@pytest.mark.parametrize('period', [0.001, 0.0007])
+def test_samples_are_the_piecewise_polynomial_and_their_peaks_the_largest(period):
+    """Each derivative as scipy's PPoly evaluates it; T off the grid is the last sample."""
+    rng = np.random.default_rng(4)
+    boundary = Boundary(*(rng.normal(size=3) for _ in range(4)))
+    spline = solve_spline(rng.normal(size=(5, 3)), rng.uniform(0.2, 0.9, 6), boundary)
+    samples = sample(spline, period)
+    assert samples.times[-1] == spline.duration
+    poly = spline.ppoly()
+    for order, values in enumerate((samples.positions, samples.velocities,
+                                    samples.accelerations, samples.jerks)):
+        np.testing.assert_allclose(values, poly(samples.times, order), rtol=1e-12, atol=1e-12)
+    limits = Limits(np.ones(3), np.ones(3), np.ones(3))
+    expected = [np.abs(x).max(axis=0)
+                for x in (samples.velocities, samples.accelerations, samples.jerks)]
+    np.testing.assert_array_equal(sampled_peaks(samples, limits).values, expected)
