@@ -85,8 +85,9 @@ PUBLISH_MARGIN = 0.01
 TRANSPORT_MARGIN = 0.005
 #: A first waypoint this close to the servo's reported position (m) is taken as its start.
 SERVO_STATE_SNAP = 1e-6
-#: How long after start-up (s) the first plan waits for the servo's first joint state.
-STATE_DISCOVERY_TIME = 3.0
+#: How long after start-up (s) the first plan waits for the servo's first joint state: DDS
+#: discovery on localhost takes up to 2-3 s, and 3 s was missed on a loaded machine.
+STATE_DISCOVERY_TIME = 10.0
 #: After that, how long (s) a read of the servo's state may wait for a fresh one.
 STATE_READ_TIME = 0.05
 ARRAY_KEYS = ('base_anchors', 'platform_anchors', 'home_position')
