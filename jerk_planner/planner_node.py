@@ -50,6 +50,7 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from .cdr import encode_joint_trajectory
+from .core.planner import prepare_solvers
 from .core.planner_settings import DEFAULTS, DESCRIPTIONS, PlannerSettings, READ_ONLY
 from .core.poses import PLATFORM_KEYS
 from .core.problem import Mode, ProblemError
@@ -72,6 +73,9 @@ TRAJECTORY_QOS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
                             reliability=ReliabilityPolicy.RELIABLE,
                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
 MAX_PLANNING_ATTEMPTS = 4
+#: Problem sizes whose solvers are built at start-up, on the planning thread (about 0.35 s
+#: for 6 joints): requests of 1-6 poses from a moving start (a via point more).
+PREPARED_INTERVALS = range(3, 9)
 #: How long a replan service call waits for its plan, s.
 REPLAN_TIMEOUT = 60.0
 #: The planning thread holds the GIL for up to this long (s) before the executor's thread
@@ -417,6 +421,11 @@ class PlannerNode(Node):
             superseded.future.set_result((False, 'superseded by a newer request'))
 
     def _work(self):
+        started = time.monotonic()
+        prepare_solvers(len(self.settings.joint_names), PREPARED_INTERVALS)
+        self.get_logger().info(f'solvers for {PREPARED_INTERVALS.start}-'
+                               f'{PREPARED_INTERVALS.stop - 1} intervals built in '
+                               f'{time.monotonic() - started:.2f} s')
         while True:
             with self._condition:
                 while self._pending is None and not self._stopping:

@@ -13,14 +13,12 @@
 # limitations under the License.
 
 """The dense SQP (reduced problem, exact Hessian) solves the same problem as the others (#6)."""
-from dataclasses import replace
 
 from jerk_planner.core import dense_sqp, full_space
-from jerk_planner.core.constraints import exact_peaks
 from jerk_planner.core.objective import jerk_integral
-from jerk_planner.core.planner import (_uses_dense_sqp, plan, PlanStatus,
+from jerk_planner.core.planner import (_uses_dense_sqp, plan, PlanStatus, prepare_solvers,
                                        proportional_intervals, SOLVER_MARGIN)
-from jerk_planner.core.problem import Boundary, Mode
+from jerk_planner.core.problem import Boundary
 from jerk_planner.core.problem_file import load_problem
 from jerk_planner.core.spline import solve_spline
 from jerk_planner.core.sqp import SolverOptions
@@ -85,20 +83,6 @@ def test_the_paper_case_a_converges_in_a_few_iterations():
                                              rel=1e-9)
 
 
-@pytest.mark.parametrize('mode', [Mode.MIN_TIME, Mode.TIME_JERK])
-def test_free_time_modes_agree_with_ipopt(mode):
-    problem = replace(smooth_problem(6, 1.0, boundary=MOVING), mode=mode,
-                      execution_time=None)
-    dense, full = plan(problem, options=DENSE), plan(problem, options=FULL_SPACE)
-    assert dense.status is PlanStatus.OK and full.status is PlanStatus.OK
-    assert dense.execution_time == pytest.approx(full.execution_time, rel=1e-6)
-    assert dense.objective == pytest.approx(full.objective, rel=1e-6)
-    if mode is Mode.MIN_TIME:
-        # A limit is active, up to the rounding of T to the servo period.
-        ratio = exact_peaks(dense.spline, problem.limits).ratios.max()
-        assert ratio == pytest.approx(1, abs=1e-3) and ratio <= 1
-
-
 def test_auto_uses_the_dense_sqp_for_a_few_intervals_only():
     small = smooth_problem(dense_sqp.DENSE_MAX_INTERVALS - 1, 1.0)
     large = smooth_problem(dense_sqp.DENSE_MAX_INTERVALS, 1.0)
@@ -127,3 +111,16 @@ def test_a_failed_dense_solve_falls_back_to_ipopt(monkeypatch):
     assert result.status is PlanStatus.OK and calls
     monkeypatch.undo()
     assert result.objective == pytest.approx(plan(problem).objective, rel=1e-6)
+
+
+def test_prepared_solvers_are_the_ones_a_plan_then_uses():
+    """The node builds them at start-up, so that no request waits for a build."""
+    problem = smooth_problem(4, 1.0)
+    dense_sqp.forget_solvers()
+    full_space.forget_solvers()
+    prepare_solvers(problem.joint_count, [problem.interval_count])
+    built = dense_sqp._solver.cache_info()
+    assert built.currsize == 1 and full_space._solver.cache_info().currsize == 1
+    assert plan(problem).status is PlanStatus.OK
+    used = dense_sqp._solver.cache_info()
+    assert used.currsize == 1 and used.hits == built.hits + 1

@@ -24,7 +24,7 @@ differentiates objective and limit rows twice, exactly. casadi's ``sqpmethod`` s
 with the dense active-set QP solver DAQP. This is the paper's own method, SQP over h, with
 an exact Hessian of the Lagrangian in place of a quasi-Newton one: on the paper's Case A it
 converges in 6-7 iterations and 0.8 ms, where IPOPT in full space (:mod:`.full_space`)
-takes 13 iterations and 4.4 ms, most of them IPOPT's own overhead per iteration.
+takes 13 iterations and 4.4 ms, most of it IPOPT's own overhead per iteration.
 
 The rows are the ones of :mod:`.constraints` and :mod:`.full_space`: velocity at the
 interior knots (Eq. 16) and at each interval's stationary point (Eq. 17), acceleration at the
@@ -42,6 +42,13 @@ from .problem import Problem
 #: Above this many intervals the expressions (every row depends on every h) make each
 #: iteration slower than IPOPT's in full space.
 DENSE_MAX_INTERVALS = 16
+#: Iteration cap: converged solves took 5-12 iterations on random problems and 23 (median)
+#: on the node's 4-pose requests from a moving start at T = 4 s, whose optimum is 100x below
+#: the start; at T near its minimum the SQP can stall, and IPOPT takes over sooner.
+MAX_ITERATIONS = 40
+#: Backtracking steps of the line search (casadi's default, 3, took failed steps anyway and
+#: solved 14 of those 40 node requests; 10 solves 38).
+LINE_SEARCH_STEPS = 10
 
 
 def _spline_expressions(h, waypoints, boundary):
@@ -95,8 +102,7 @@ def _solver(interval_count: int, joint_count: int, max_iterations: int, toleranc
     Build the SQP solver for one problem size, once: the problem's data come as parameters.
 
     Parameters p: the via points (column-major), start and end velocity and acceleration,
-    the velocity, acceleration and jerk limits (N each), and the weights of the jerk
-    integral and of T in the objective.
+    the velocity, acceleration and jerk limits (N each), and the objective's scale.
     """
     import casadi as ca
     count, n = interval_count, joint_count
@@ -105,7 +111,7 @@ def _solver(interval_count: int, joint_count: int, max_iterations: int, toleranc
     rows = [ca.SX.sym(name, 1, n) for name in (
         'start_velocity', 'start_acceleration', 'end_velocity', 'end_acceleration',
         'velocity_limit', 'acceleration_limit', 'jerk_limit')]
-    weights = ca.SX.sym('weights', 2)
+    scale = ca.SX.sym('scale')
     velocity_limit, acceleration_limit, jerk_limit = rows[4:]
     positions, accelerations = _spline_expressions(h, waypoints, rows[:4])
     durations = ca.repmat(h, 1, n)
@@ -124,14 +130,21 @@ def _solver(interval_count: int, joint_count: int, max_iterations: int, toleranc
         ca.vec(step / durations / ca.repmat(jerk_limit, count, 1)),
         ca.vec(extremum / ca.repmat(velocity_limit, count, 1)))
     jerk = ca.sum1(ca.sum2(step**2) / h)
-    p = ca.vertcat(ca.vec(waypoints), *(row.T for row in rows), weights)
+    p = ca.vertcat(ca.vec(waypoints), *(row.T for row in rows), scale)
     options = {'qpsol': 'daqp', 'qpsol_options': {'error_on_fail': False},
-               'convexify_strategy': 'eigen-clip', 'max_iter': max_iterations,
+               'convexify_strategy': 'eigen-clip', 'max_iter_ls': LINE_SEARCH_STEPS,
+               'max_iter': max_iterations,
                'tol_pr': tolerance, 'tol_du': tolerance, 'error_on_fail': False,
                'print_header': False, 'print_iteration': False, 'print_status': False,
                'print_time': False}
-    nlp = {'x': h, 'p': p, 'f': weights[0] * jerk + weights[1] * ca.sum1(h), 'g': g}
+    nlp = {'x': h, 'p': p, 'f': scale * jerk, 'g': g}
     return ca.nlpsol('jerk_dense_sqp', 'sqpmethod', nlp, options)
+
+
+def prepare(interval_count: int, joint_count: int, max_iterations: int = MAX_ITERATIONS,
+            tolerance: float = 1e-10):
+    """Build the solver of one size now, for the first :func:`solve_dense` of that size."""
+    _solver(interval_count, joint_count, max_iterations, tolerance)
 
 
 def forget_solvers():
@@ -140,20 +153,23 @@ def forget_solvers():
 
 
 def solve_dense(problem: Problem, intervals, reference: float, margin: float,
-                jerk_weight: float = 1.0, time_weight: float = 0.0,
-                max_iterations: int = 200, tolerance: float = 1e-10) -> NlpResult:
+                max_iterations: int = MAX_ITERATIONS, tolerance: float = 1e-10) -> NlpResult:
     """
-    Minimise k_J * jerk integral + k_T * T subject to the limits (paper Eq. 13-19) by SQP.
+    Minimise the jerk integral at a fixed T subject to the limits (paper Eq. 13-19) by SQP.
+
+    Only at a fixed T: for a free T (minimum time) the SQP stalled at a dual infeasibility
+    of 2e-5 in 34 of 42 of the node's 4-pose requests from a moving start, and one it
+    solved was 38 % longer than IPOPT's answer.
 
     Parameters
     ----------
     problem : Problem
         A problem without anchoring, with at most :data:`DENSE_MAX_INTERVALS` intervals.
     intervals : ndarray, shape (K,)
-        The start (s); with ``time_weight`` 0 (``fixed_time``) its sum is T.
+        The start (s); its sum is T.
     reference : float
-        The objective's value at the start, which it is divided by.
-    margin, jerk_weight, time_weight, max_iterations, tolerance
+        The jerk integral at the start, which the objective is divided by.
+    margin, max_iterations, tolerance
         As for :func:`.full_space.solve_full_space`; the tolerance applies to both primal
         and dual infeasibility.
 
@@ -164,16 +180,14 @@ def solve_dense(problem: Problem, intervals, reference: float, margin: float,
     parameters = np.concatenate([
         problem.waypoints.ravel(order='F'), boundary.start_velocity,
         boundary.start_acceleration, boundary.end_velocity, boundary.end_acceleration,
-        limits.velocity, limits.acceleration, limits.jerk,
-        [jerk_weight / reference, time_weight / reference]])
+        limits.velocity, limits.acceleration, limits.jerk, [1 / reference]])
     solver = _solver(count, problem.joint_count, max_iterations, tolerance)
     shrink = 1 - margin
     rows = solver.size_out('g')[0] - 1
-    total = [duration, duration] if time_weight == 0 else [0.0, np.inf]
     result = solver(x0=intervals, p=parameters, lbx=np.full(count, problem.min_interval),
                     ubx=np.full(count, np.inf),
-                    lbg=np.concatenate([total[:1], np.full(rows, -shrink)]),
-                    ubg=np.concatenate([total[1:], np.full(rows, shrink)]))
+                    lbg=np.concatenate([[duration], np.full(rows, -shrink)]),
+                    ubg=np.concatenate([[duration], np.full(rows, shrink)]))
     intervals = np.asarray(result['x']).ravel()
     try:
         stats = solver.stats()

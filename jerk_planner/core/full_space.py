@@ -138,6 +138,12 @@ def _solver(interval_count: int, joint_count: int, max_iterations: int, toleranc
     return ca.nlpsol('jerk_full_space', 'ipopt', nlp, options), deadline
 
 
+def prepare(interval_count: int, joint_count: int, max_iterations: int = 3000,
+            tolerance: float = 1e-10):
+    """Build the solver of one size now, for the first :func:`solve_full_space` of it."""
+    _solver(interval_count, joint_count, max_iterations, tolerance)
+
+
 def forget_solvers():
     """Drop every cached solver, so that the next solve of each size builds its own."""
     _solver.cache_clear()

@@ -441,13 +441,13 @@ def _solve_in_casadi(model, h0, options, jerk_weight=1.0, time_weight=0.0):
     """
     Minimise k_J * jerk integral + k_T * T from intervals ``h0`` (s) with casadi's solvers.
 
-    With few intervals the dense SQP (:mod:`.dense_sqp`) runs first; its answer is taken
-    when it converged and meets every limit exactly (in 48 of 49 random fixed-time
-    problems of 3-16 intervals, 3x faster than IPOPT, with the same objective to 2e-15).
-    Otherwise IPOPT in full space runs. IPOPT can stall at its acceptable level well above
-    the optimum (the 201-pose roll at T = 4 s: 29.17 m^2/s^5 after 61 iterations, 27.98
-    after a restart from there, which a further restart confirms), so such an answer is
-    solved once more from itself.
+    At a fixed T with few intervals the dense SQP (:mod:`.dense_sqp`) runs first; its
+    answer is taken when it converged and meets every limit exactly (in 48 of 49 random
+    fixed-time problems of 3-16 intervals, 3x faster than IPOPT, with the same objective to
+    2e-15). Otherwise, and for a free T, IPOPT in full space runs. IPOPT can stall at its
+    acceptable level well above the optimum (the 201-pose roll at T = 4 s: 29.17 m^2/s^5
+    after 61 iterations, 27.98 after a restart from there, which a further restart
+    confirms), so such an answer is solved once more from itself.
 
     Returns the result, or None when the reduced SLSQP should run instead: IPOPT ended
     neither converged nor out of time, nor locally infeasible at a fixed T beyond
@@ -458,10 +458,10 @@ def _solve_in_casadi(model, h0, options, jerk_weight=1.0, time_weight=0.0):
     def value(intervals):
         return jerk_weight * jerk_integral(model.spline(intervals)) + time_weight * intervals.sum()
 
-    if _uses_dense_sqp(problem, options) and not options.out_of_time:
+    if time_weight == 0 and _uses_dense_sqp(problem, options) and not options.out_of_time:
         dense = dense_sqp.solve_dense(problem, h0, max(value(h0), 1e-300), SOLVER_MARGIN,
-                                      jerk_weight, time_weight,
-                                      max_iterations=options.max_iterations)
+                                      max_iterations=min(options.max_iterations,
+                                                         dense_sqp.MAX_ITERATIONS))
         if dense.converged and _exactly_feasible(model.spline(dense.intervals), problem):
             return dense
         logger.info('dense SQP ended with %s; solving in full space', dense.message)
@@ -482,6 +482,25 @@ def _solve_in_casadi(model, h0, options, jerk_weight=1.0, time_weight=0.0):
         return result
     logger.info('full-space solve ended with %s; solving reduced', result.message)
     return None
+
+
+def prepare_solvers(joint_count: int, interval_counts,
+                    options: SolverOptions = SolverOptions()) -> None:
+    """
+    Build the casadi solvers of these problem sizes ahead of their first solve.
+
+    A size's first solve builds its solvers otherwise: 17-140 ms for the dense SQP (3-16
+    intervals, 6 joints) and about 25 ms for IPOPT, which was the whole tail of the planner
+    node's latency (the slowest 3 of 200 requests of 4 poses, 29-36 ms against at most 6).
+    """
+    if not full_space.available() or options.finite_differences or (
+            options.formulation == 'reduced'):
+        return
+    for count in interval_counts:
+        if options.formulation != 'full_space' and count <= dense_sqp.DENSE_MAX_INTERVALS:
+            dense_sqp.prepare(count, joint_count,
+                              min(options.max_iterations, dense_sqp.MAX_ITERATIONS))
+        full_space.prepare(count, joint_count, options.max_iterations)
 
 
 def _solve_fixed_time(model, duration, h0, options):
