@@ -31,6 +31,12 @@ acceleration, at the junction's nominal time, of the clamped cubic spline throug
 points at their nominal times (with the path's own end velocities), capped at 99 % of each
 limit. That is an estimate, so the result is a feasible but not the jointly optimal plan;
 its objective gap to the whole-path optimum is measured in the tests.
+
+Parts go to IPOPT in full space, not to the dense SQP that plans other problems of their
+size: in the planner node's 100-pose requests it solved 9 of 226 parts (a part's
+proportional start is up to 4e5 times its optimum, and the SQP then crawls along a flat
+valley of the jerk integral), and its failures doubled the request's latency (p50 220
+against 780 ms).
 """
 
 import dataclasses
@@ -40,6 +46,7 @@ import time
 import numpy as np
 from scipy.interpolate import CubicSpline
 
+from . import full_space
 from .planner import Plan, plan, PlanStatus, proportional_intervals
 from .problem import Boundary, Mode, Problem, ProblemError
 from .sampling import sample, sampled_peaks, within_limits
@@ -118,6 +125,10 @@ def plan_in_parts(problem: Problem, part_size: int, times=None,
     junctions.append(problem.waypoints.shape[0] - 1)
     end = len(junctions) - 1
 
+    part_options = replace(options, diagnose_infeasible=False)
+    if options.formulation == 'auto' and full_space.available():
+        part_options = replace(part_options, formulation='full_space')
+
     def solve(first_index, last_index):
         first, last = junctions[first_index], junctions[last_index]
         boundary = Boundary(velocity[first], acceleration[first], velocity[last],
@@ -129,7 +140,7 @@ def plan_in_parts(problem: Problem, part_size: int, times=None,
                                    boundary=boundary,
                                    execution_time=float(times[last] - times[first]),
                                    anchoring=part_anchoring)
-        return plan(part, options=replace(options, diagnose_infeasible=False))
+        return plan(part, options=part_options)
 
     parts = []
     starts = []
