@@ -13,6 +13,7 @@
 # limitations under the License.
 
 """The virtual-knot spline (paper Eq. 1-10): continuity, end conditions, exact gradients."""
+from jerk_planner.core import sampling
 from jerk_planner.core.constraints import limit_ratio_jacobian, limit_ratios
 from jerk_planner.core.objective import jerk_integral, jerk_integral_gradient
 from jerk_planner.core.problem import Boundary, Limits
@@ -129,9 +130,11 @@ def test_objective_and_constraint_gradients_match_finite_differences(point_count
                                numeric_rows, atol=1e-6 * (1 + np.abs(numeric_rows).max()))
 
 
-@pytest.mark.parametrize('period', [0.001, 0.0007])
-def test_samples_are_the_piecewise_polynomial_and_their_peaks_the_largest(period):
+@pytest.mark.parametrize('period, block', [(0.001, 8192), (0.0007, 8192), (0.001, 7)])
+def test_samples_are_the_piecewise_polynomial_and_their_peaks_the_largest(
+        period, block, monkeypatch):
     """Each derivative as scipy's PPoly evaluates it; T off the grid is the last sample."""
+    monkeypatch.setattr(sampling, 'BLOCK_SAMPLES', block)
     rng = np.random.default_rng(4)
     boundary = Boundary(*(rng.normal(size=3) for _ in range(4)))
     spline = solve_spline(rng.normal(size=(5, 3)), rng.uniform(0.2, 0.9, 6), boundary)

@@ -55,6 +55,11 @@ def sample_times(duration: float, period: float) -> np.ndarray:
     return times
 
 
+#: Samples evaluated per block: the block's temporaries stay in the cache, and a path of
+#: millions of samples allocates little beyond its four result arrays.
+BLOCK_SAMPLES = 1 << 13
+
+
 def sample(spline: KnotSpline, period: float = 0.001) -> Samples:
     """
     Sample position, velocity, acceleration and jerk every ``period`` seconds.
@@ -66,17 +71,32 @@ def sample(spline: KnotSpline, period: float = 0.001) -> Samples:
     times = sample_times(spline.duration, period)
     index = np.minimum(np.searchsorted(spline.times, times, side='right') - 1,
                        spline.intervals.size - 1)
+    all_offsets = times - spline.times[index]
     joints = spline.positions.shape[1]
-    # Same-shape arithmetic: broadcasting a (k, 1) column costs 4x an elementwise product.
-    offsets = np.repeat(times - spline.times[index], joints).reshape(-1, joints)
-    jerks, accelerations, velocities, positions = (
-        np.take(values, index, axis=0) for values in (
-            spline.jerks, spline.accelerations, spline.velocities, spline.positions))
-    half = offsets * jerks / 2
-    positions += offsets * (velocities + offsets * (accelerations / 2 + half / 3))
-    velocities += offsets * (accelerations + half)
-    accelerations += 2 * half
-    return Samples(times, positions, velocities, accelerations, jerks)
+    results = [np.empty((times.size, joints)) for _ in range(4)]
+    for first in range(0, times.size, BLOCK_SAMPLES):
+        rows = slice(first, first + BLOCK_SAMPLES)
+        block = index[rows]
+        positions, velocities, accelerations, jerks = (result[rows] for result in results)
+        for values, out in ((spline.positions, positions), (spline.velocities, velocities),
+                            (spline.accelerations, accelerations), (spline.jerks, jerks)):
+            np.take(values, block, axis=0, out=out)
+        # Same-shape arithmetic: broadcasting a (k, 1) column costs 4x an elementwise product.
+        offsets = np.repeat(all_offsets[rows], joints).reshape(-1, joints)
+        half = offsets * jerks
+        half *= 0.5
+        work = half / 3
+        work += accelerations / 2
+        work *= offsets
+        work += velocities
+        work *= offsets
+        positions += work
+        np.add(accelerations, half, out=work)
+        work *= offsets
+        velocities += work
+        half *= 2
+        accelerations += half
+    return Samples(times, *results)
 
 
 def _largest_magnitudes(values: np.ndarray) -> np.ndarray:
