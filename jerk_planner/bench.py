@@ -110,20 +110,22 @@ REDUCED_MAX_POINTS = 300
 
 def scale_rows(repeats: int = 3):
     """
-    Time the default solver (full space, IPOPT) against the reduced SLSQP.
+    Time the default solver (here IPOPT in full space) against the reduced SLSQP.
 
     The default solver's first call at a size builds its IPOPT solver (cold: the cache is
-    emptied first); the median of the later calls reuses it (warm). The reduced SLSQP runs
-    once, where it fits in a minute. The growth exponent is log(t_K / t_prev) /
-    log(K / K_prev) of the cold times.
+    emptied before each of ``repeats`` calls, median); the median of as many calls that
+    reuse it is warm (one cold call took 0.88-1.33 s at K = 300 on the shared machine). The
+    reduced SLSQP runs once, where it fits in a minute. The growth exponent is
+    log(t_K / t_prev) / log(K / K_prev) of the cold times.
     """
+    def cold_plan(problem):
+        full_space.forget_solvers()
+        return plan(problem)
+
     rows = []
     for k in SCALE:
         problem = smooth_problem(k, minimum_time=False)
-        full_space.forget_solvers()
-        started = time.perf_counter()
-        cold = plan(problem)
-        cold_s = time.perf_counter() - started
+        cold_s, cold = _median_time(lambda: cold_plan(problem), repeats)
         warm_s, _ = _median_time(lambda: plan(problem), repeats)
         row = {'problem': f'random K={k}', 'via_points': k, 'T_s': problem.execution_time,
                'ours_cold_s': cold_s, 'ours_warm_s': warm_s, 'ours_objective': cold.objective,
@@ -311,8 +313,8 @@ def main(argv=None):
     parser.add_argument('--latency-requests', type=int, default=200)
     args = parser.parse_args(argv)
     rows = solver_rows(args.repeats)
-    print('Solver speed: default (full space, IPOPT) and reduced SLSQP with exact gradients '
-          'vs SLSQP with finite differences (same model)')
+    print('Solver speed: default (dense SQP up to 16 intervals, else IPOPT in full space) and '
+          'reduced SLSQP with exact gradients vs SLSQP with finite differences (same model)')
     print(table(['problem', 'K', 'ours [ms]', 'reduced [ms]', 'FD [ms]', 'FD / ours',
                  'objective ours', 'objective reduced', 'objective FD', 'status ours / FD'],
                 [[r['problem'], r['via_points'], f"{r['ours_s'] * 1e3:.1f}",
@@ -321,7 +323,7 @@ def main(argv=None):
                   f"{r['reduced_objective']:.9g}", f"{r['finite_difference_objective']:.9g}",
                   f"{r['ours_status']} / {r['finite_difference_status']}"] for r in rows]))
     scale = scale_rows()
-    print('\nLong paths: default solver (full space, IPOPT) vs reduced SLSQP, same problems '
+    print('\nLong paths: default solver (IPOPT in full space) vs reduced SLSQP, same problems '
           '(finite differences not run: over a minute beyond K=30)')
     print(table(['problem', 'ours cold [s]', 'ours warm [s]', 'growth K^x', 'reduced [s]',
                  'reduced / ours cold', 'objective ours', 'relative difference', 'status'],
