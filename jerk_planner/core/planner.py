@@ -513,9 +513,9 @@ def _solve_fixed_time(model, duration, h0, options):
 
 
 def _as_sqp_result(result, scale=1.0) -> SqpResult:
-    """Return an IPOPT result in the reduced solver's terms: x = intervals / ``scale``."""
+    """Return a casadi solver's result in the reduced solver's terms: x = intervals / scale."""
     return SqpResult(result.intervals / scale, result.converged, result.iterations,
-                     f'IPOPT: {result.message}')
+                     f'casadi: {result.message}')
 
 
 def _solve_minimax_ratio(model, duration, h0, options):
