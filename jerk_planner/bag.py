@@ -43,7 +43,7 @@ TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 
 RELIABLE_VOLATILE = {'history': 'keep_last', 'depth': 10, 'reliability': 'reliable',
                      'durability': 'volatile'}
-RELIABLE_LATCHED = {'history': 'keep_last', 'depth': 10, 'reliability': 'reliable',
+RELIABLE_LATCHED = {'history': 'keep_last', 'depth': 1, 'reliability': 'reliable',
                     'durability': 'transient_local'}
 _ZERO = {'sec': 0, 'nsec': 0}
 _INFINITE = {'sec': 2147483647, 'nsec': 4294967295}

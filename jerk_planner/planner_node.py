@@ -21,7 +21,7 @@ Subscribes ``~/waypoints`` (geometry_msgs/PoseArray, platform poses in ``frame_i
 time_from_start, joints matched by name) and ``~/pose_stream``
 (geometry_msgs/PoseStamped, one pose every ``instruction_cycle``, planned over a receding
 horizon). Publishes ``~/joint_trajectory`` (every servo period) and ``~/knot_trajectory``
-(the knots) with RELIABLE + TRANSIENT_LOCAL QoS (depth 10 and 1), and ``/diagnostics``; serves
+(the knots) with RELIABLE + TRANSIENT_LOCAL QoS, depth 1, and ``/diagnostics``; serves
 ``~/replan`` (std_srvs/Trigger). Planning runs on a worker thread, the newest request
 first, so parameter and replan services stay responsive.
 """
@@ -64,11 +64,11 @@ from .waypoint_messages import (joint_waypoints_from_message, path_from_message,
 LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                      reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
-#: ``~/joint_trajectory``: every plan must reach the servo, since each one continues from
-#: the one before it at its start. With depth 1 a plan published 6 ms after the one before
-#: (a stream of replans) was overwritten before the servo took it, and the command jumped
-#: by 0.6 m/s^2 where the next one took over. A late subscriber gets the last ones, the
-#: newest last.
+#: A subscription to ``~/joint_trajectory`` (published :data:`LATCHED`, so a late subscriber
+#: gets the newest plan only): every plan must reach the servo, since each one continues
+#: from the one before it at its start. With depth 1 a plan published 6 ms after the one
+#: before (a stream of replans) was overwritten before the servo took it, and the command
+#: jumped by 0.6 m/s^2 where the next one took over.
 TRAJECTORY_QOS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
                             reliability=ReliabilityPolicy.RELIABLE,
                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -219,7 +219,7 @@ class PlannerNode(Node):
         self.settings = PlannerSettings.from_parameters(self._parameter_values())
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.trajectory_publisher = self.create_publisher(
-            JointTrajectory, '~/joint_trajectory', TRAJECTORY_QOS)
+            JointTrajectory, '~/joint_trajectory', LATCHED)
         self.knot_publisher = self.create_publisher(JointTrajectory, '~/knot_trajectory',
                                                     LATCHED)
         self.diagnostics_publisher = self.create_publisher(DiagnosticArray, '/diagnostics', 10)

@@ -302,8 +302,8 @@ def test_bad_request_is_rejected_and_the_last_plan_stays(nodes):
     from jerk_planner.planner_node import TRAJECTORY_QOS
     nodes.client.node.create_subscription(JointTrajectory, '/jerk_planner/joint_trajectory',
                                           late.append, TRAJECTORY_QOS)
-    nodes.client.wait(lambda: late and late[-1].header.stamp == last.header.stamp, WAIT,
-                      'the last plan, newest last, for a late subscriber')
+    nodes.client.wait(lambda: late, WAIT, 'the latched plan for a late subscriber')
+    assert len(late) == 1 and late[0].header.stamp == last.header.stamp
     assert len(nodes.client.plans) == plans
 
 
