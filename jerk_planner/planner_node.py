@@ -89,8 +89,9 @@ PUBLISH_MARGIN = 0.01
 TRANSPORT_MARGIN = 0.005
 #: A first waypoint this close to the servo's reported position (m) is taken as its start.
 SERVO_STATE_SNAP = 1e-6
-#: How long after start-up (s) the first plan waits for the servo's first joint state: DDS
-#: discovery on localhost takes up to 2-3 s, and 3 s was missed on a loaded machine.
+#: How long after start-up (s) the first plan waits to discover the servo's joint-state
+#: publisher: DDS discovery on localhost takes up to 2-3 s, and 3 s was missed on a loaded
+#: machine.
 STATE_DISCOVERY_TIME = 10.0
 #: After that, how long (s) a read of the servo's state may wait for a fresh one.
 STATE_READ_TIME = 0.05
@@ -154,9 +155,9 @@ class _StateReader:
     Its joint states (1 kHz) and the trajectory it executes (latched). Taking every joint
     state on the node's executor would cost the executor and, through the GIL, the
     planning thread, so the subscriptions live on a node of their own that only the
-    planning thread spins, and are closed after use. A read waits for a fresh joint state
-    up to :data:`STATE_DISCOVERY_TIME` after the reader's start (DDS discovery), so a
-    planner restarted beside a running servo starts from where it is.
+    planning thread spins, and are closed after use. A read waits for the servo's state
+    publisher up to :data:`STATE_DISCOVERY_TIME` after the reader's start (DDS discovery),
+    so a planner restarted beside a running servo starts from where it is.
     """
 
     def __init__(self, context, state_topic, trajectory_topic, callback, joint_names,
@@ -166,6 +167,7 @@ class _StateReader:
         if trajectory_topic:
             self.node.create_subscription(JointTrajectory, trajectory_topic,
                                           self._on_trajectory, LATCHED, raw=True)
+        self.state_topic = state_topic
         self.node.create_subscription(JointState, state_topic, self._on_state, 1, raw=True)
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.node)
@@ -174,6 +176,7 @@ class _StateReader:
         self.period_ns = period_ns
         self.states_taken = 0
         self.waits_until = time.monotonic() + STATE_DISCOVERY_TIME
+        self.discovered_at = None
 
     def _on_state(self, data):
         self.states_taken += 1
@@ -189,15 +192,22 @@ class _StateReader:
 
         Spins until a joint state newer than the last read is taken and, while
         ``moving()`` says the servo moves, the trajectory it executes, for at most
-        :data:`STATE_READ_TIME` (or until the discovery time has passed).
+        :data:`STATE_READ_TIME`; until the servo's state publisher is discovered, up to
+        :data:`STATE_DISCOVERY_TIME` after the reader's start. A servo that is discovered
+        but publishes no state (the mock servo before its first trajectory) is not waited
+        for: that wait made the first plan 6-10 s late.
         """
         taken = self.states_taken
-        deadline = max(self.waits_until, time.monotonic() + STATE_READ_TIME)
+        deadline = time.monotonic() + STATE_READ_TIME
         while self.states_taken == taken or (self.trajectory is None and moving()):
-            left = deadline - time.monotonic()
-            if left <= 0:
+            now = time.monotonic()
+            if self.discovered_at is None and self.node.count_publishers(self.state_topic):
+                self.discovered_at = now
+            give_up = max(deadline, self.waits_until if self.discovered_at is None
+                          else self.discovered_at + STATE_READ_TIME)
+            if now >= give_up:
                 return
-            self.executor.spin_once(timeout_sec=min(left, STATE_READ_TIME))
+            self.executor.spin_once(timeout_sec=min(give_up - now, STATE_READ_TIME))
 
     def command_from(self, earliest_ns):
         """Return the servo's command at its first step not before ``earliest_ns``, or None."""
@@ -478,8 +488,9 @@ class PlannerNode(Node):
                     and request.waypoints.shape[0] < 2):
                 raise ProblemError(
                     'waypoints: a single waypoint needs the current position, and no servo '
-                    f"state arrived on {self.get_parameter('state_topic').value} within "
-                    f'{STATE_DISCOVERY_TIME:g} s of start-up; send the start as well')
+                    f"state arrived on {self.get_parameter('state_topic').value} (none was "
+                    f'discovered within {STATE_DISCOVERY_TIME:g} s of start-up, or the one '
+                    'discovered publishes none yet); send the start as well')
             if self._running is None and start is not None and np.allclose(
                     request.waypoints[0], start.positions, rtol=0, atol=SERVO_STATE_SNAP) and (
                     not np.any(start.velocities) and not np.any(start.accelerations)):

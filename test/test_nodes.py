@@ -659,3 +659,43 @@ def test_planners_on_different_domains_never_see_each_other(nodes, tmp_path):
     finally:
         rclpy.try_shutdown(context=context)
         stop_node(other)
+
+
+def test_a_single_waypoint_before_the_servo_has_a_state_is_rejected_saying_why(tmp_path):
+    """A servo that has executed nothing publishes no joint state; the planner says so."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import PoseArray
+    from jerk_planner.launch import wait_until
+    domain = int(os.environ['ROS_DOMAIN_ID']) % 100 + 2
+    env = isolated_environment(tmp_path / 'ros_log', domain)
+    planner = start_node('planner_node', ['--params-file', PARAMS], env, tmp_path / 'planner.log')
+    servo = start_node('mock_servo_node', ['-p', f'output_dir:={tmp_path}'], env,
+                       tmp_path / 'servo.log')
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain)
+    try:
+        node = rclpy.create_node('single_waypoint_client', context=context)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        messages = []
+        node.create_subscription(DiagnosticArray, '/diagnostics', lambda m: messages.extend(
+            s.message for s in m.status), 10)
+        publisher = node.create_publisher(PoseArray, '/jerk_planner/waypoints', 10)
+        assert wait_until(lambda: publisher.get_subscription_count() > 0, WAIT,
+                          lambda s: executor.spin_once(timeout_sec=s))
+        geometry = load_platform(PARAMS)
+        request = pose_request(geometry.home_position[None, :], np.array([[0, 0, 0, 1.0]]))
+        expected = 'waypoints: a single waypoint needs the current position'
+        for _ in range(10):  # until this node's diagnostics subscription has matched
+            publisher.publish(request)
+            if wait_until(lambda: any(expected in m for m in messages), 2.0,
+                          lambda s: executor.spin_once(timeout_sec=s)):
+                break
+        rejection = next((m for m in messages if expected in m), messages)
+        assert '/mock_servo/joint_states' in rejection and 'send the start' in rejection
+    finally:
+        rclpy.try_shutdown(context=context)
+        stop_node(planner)
+        stop_node(servo)
