@@ -378,8 +378,8 @@ class PlannerNode(Node):
                     < 3 * settings.stream.cycle * NANOSECONDS):
                 return
             self._stream = None
-            if len(stream.points) < 2:
-                return
+        # Also a stream of one pose: one that came after a gap of three cycles, which
+        # ended the stream before it, is where the motion must end.
         self._submit(_Request(np.array(stream.points[-1:]), None, 'pose_stream stop'),
                      acknowledge=False)
 

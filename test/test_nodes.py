@@ -24,7 +24,7 @@ from jerk_planner.core.poses import load_platform, poses_from_mapping
 from jerk_planner.core.problem_file import read_yaml
 from jerk_planner.core.stewart import strokes
 from jerk_planner.demo import Client, joint_request, pose_request, send_until_acknowledged
-from jerk_planner.launch import isolated_environment, start_node, stop_node
+from jerk_planner.launch import isolated_environment, start_node, stop_node, wait_until
 from jerk_planner.resources import config_path
 import numpy as np
 import pytest
@@ -255,6 +255,43 @@ def test_pose_stream_is_planned_over_a_receding_horizon(nodes):
     client.wait(lambda: client.planner_messages[-1].startswith('min_time'), WAIT,
                 "the stop's diagnostics")
     client.node.destroy_publisher(publisher)
+
+
+def test_a_lone_pose_after_a_stream_ended_is_still_reached(nodes):
+    """A pose three cycles after the last starts a stream of one pose: it gets its stop too."""
+    from geometry_msgs.msg import PoseStamped
+    from scipy.spatial.transform import Rotation
+    client = nodes.client
+    _wait_until_executed(nodes, client.plans[-1])
+    publisher = client.node.create_publisher(PoseStamped, '/jerk_planner/pose_stream', 50)
+    client.wait(lambda: publisher.get_subscription_count() > 0, WAIT, 'the planner')
+    geometry = load_platform(PARAMS)
+    position = geometry.home_position
+
+    def send(roll):
+        message = PoseStamped()
+        message.header.frame_id = 'base_link'
+        quaternion = Rotation.from_euler('x', [[roll]]).as_quat()
+        message.pose = pose_request(position[None, :], quaternion).poses[0]
+        publisher.publish(message)
+        return strokes(geometry, position, quaternion[0])[0]
+
+    def stopped_at(target):
+        last = client.plans[-1].points[-1]
+        return np.allclose(last.positions, target, atol=1e-9) and np.allclose(
+            last.velocities, 0, atol=1e-12)
+
+    target = None
+    for roll in np.radians([1.9, 1.8, 1.7]):
+        target = send(roll)
+        wait_until(lambda: False, 0.02, client.spin)  # the stream's 20 ms cycle
+    client.wait(lambda: stopped_at(target), WAIT, "the first stream's stop")
+    # Back to where the stream test ended (2 degrees), which the next tests start from.
+    lone = send(np.radians(2.0))
+    client.wait(lambda: stopped_at(lone), WAIT, 'the stop at the lone pose')
+    assert_within_limits(client.plans[-1])
+    client.node.destroy_publisher(publisher)
+    _wait_until_executed(nodes, client.plans[-1])
 
 
 def test_solver_time_budget_publishes_only_verified_plans(nodes):
@@ -629,7 +666,6 @@ def test_planners_on_different_domains_never_see_each_other(nodes, tmp_path):
     from rclpy.executors import SingleThreadedExecutor
     from diagnostic_msgs.msg import DiagnosticArray
     from trajectory_msgs.msg import JointTrajectory
-    from jerk_planner.launch import wait_until
     domain = int(os.environ['ROS_DOMAIN_ID']) % 100 + 1
     env = isolated_environment(tmp_path / 'ros_log', domain)
     other = start_node('planner_node', ['--params-file', PARAMS], env, tmp_path / 'other.log')
@@ -667,7 +703,6 @@ def test_a_single_waypoint_before_the_servo_has_a_state_is_rejected_saying_why(t
     from rclpy.executors import SingleThreadedExecutor
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import PoseArray
-    from jerk_planner.launch import wait_until
     domain = int(os.environ['ROS_DOMAIN_ID']) % 100 + 2
     env = isolated_environment(tmp_path / 'ros_log', domain)
     planner = start_node('planner_node', ['--params-file', PARAMS], env, tmp_path / 'planner.log')
