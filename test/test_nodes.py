@@ -14,6 +14,7 @@
 
 """The planner and mock servo as real processes over real DDS, and the servo's bag."""
 
+import contextlib
 import dataclasses
 import os
 from pathlib import Path
@@ -661,46 +662,53 @@ def test_generated_bad_and_good_messages_never_break_the_node(nodes):
     check()
 
 
-def test_planners_on_different_domains_never_see_each_other(nodes, tmp_path):
+@contextlib.contextmanager
+def _client_on_domain(domain, name):
+    """Yield a node and a function that spins it, on another DDS domain than the fixture's."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain)
+    try:
+        node = rclpy.create_node(name, context=context)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        yield node, lambda seconds: executor.spin_once(timeout_sec=seconds)
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
+def test_planners_on_different_domains_never_see_each_other(nodes, tmp_path):
     from diagnostic_msgs.msg import DiagnosticArray
     from trajectory_msgs.msg import JointTrajectory
     domain = int(os.environ['ROS_DOMAIN_ID']) % 100 + 1
     env = isolated_environment(tmp_path / 'ros_log', domain)
     other = start_node('planner_node', ['--params-file', PARAMS], env, tmp_path / 'other.log')
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=domain)
     try:
-        node = rclpy.create_node('other_domain_client', context=context)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(node)
-        answers = []
-        node.create_subscription(DiagnosticArray, '/diagnostics', answers.append, 10)
-        publisher = node.create_publisher(JointTrajectory, '/jerk_planner/joint_waypoints', 10)
-        before = (nodes.client.acknowledgements, len(nodes.client.plans))
-        names = [f'leg_{i}' for i in range(1, 7)]
-        request = joint_request(names, np.array([[0.0] * 6, [0.002] * 6]), 1.0)
-        assert wait_until(lambda: publisher.get_subscription_count() > 0, WAIT,
-                          lambda s: executor.spin_once(timeout_sec=s))
-        for _ in range(10):
-            publisher.publish(request)
-            if wait_until(lambda: answers, 2.0, lambda s: executor.spin_once(timeout_sec=s)):
-                break
-        assert answers, 'the planner on the other domain did not answer'
-        wait_until(lambda: False, 1.0, nodes.client.spin)  # a window to observe absence
-        # This domain's planner acknowledges every request it receives: it got none.
-        assert (nodes.client.acknowledgements, len(nodes.client.plans)) == before
-        assert nodes.client.node.count_publishers('/jerk_planner/joint_waypoints') == 1
+        with _client_on_domain(domain, 'other_domain_client') as (node, spin):
+            answers = []
+            node.create_subscription(DiagnosticArray, '/diagnostics', answers.append, 10)
+            publisher = node.create_publisher(JointTrajectory, '/jerk_planner/joint_waypoints',
+                                              10)
+            before = (nodes.client.acknowledgements, len(nodes.client.plans))
+            names = [f'leg_{i}' for i in range(1, 7)]
+            request = joint_request(names, np.array([[0.0] * 6, [0.002] * 6]), 1.0)
+            assert wait_until(lambda: publisher.get_subscription_count() > 0, WAIT, spin)
+            for _ in range(10):
+                publisher.publish(request)
+                if wait_until(lambda: answers, 2.0, spin):
+                    break
+            assert answers, 'the planner on the other domain did not answer'
+            wait_until(lambda: False, 1.0, nodes.client.spin)  # a window to observe absence
+            # This domain's planner acknowledges every request it receives: it got none.
+            assert (nodes.client.acknowledgements, len(nodes.client.plans)) == before
+            assert nodes.client.node.count_publishers('/jerk_planner/joint_waypoints') == 1
     finally:
-        rclpy.try_shutdown(context=context)
         stop_node(other)
 
 
 def test_a_single_waypoint_before_the_servo_has_a_state_is_rejected_saying_why(tmp_path):
     """A servo that has executed nothing publishes no joint state; the planner says so."""
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import PoseArray
     domain = int(os.environ['ROS_DOMAIN_ID']) % 100 + 2
@@ -708,29 +716,23 @@ def test_a_single_waypoint_before_the_servo_has_a_state_is_rejected_saying_why(t
     planner = start_node('planner_node', ['--params-file', PARAMS], env, tmp_path / 'planner.log')
     servo = start_node('mock_servo_node', ['-p', f'output_dir:={tmp_path}'], env,
                        tmp_path / 'servo.log')
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=domain)
     try:
-        node = rclpy.create_node('single_waypoint_client', context=context)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(node)
-        messages = []
-        node.create_subscription(DiagnosticArray, '/diagnostics', lambda m: messages.extend(
-            s.message for s in m.status), 10)
-        publisher = node.create_publisher(PoseArray, '/jerk_planner/waypoints', 10)
-        assert wait_until(lambda: publisher.get_subscription_count() > 0, WAIT,
-                          lambda s: executor.spin_once(timeout_sec=s))
-        geometry = load_platform(PARAMS)
-        request = pose_request(geometry.home_position[None, :], np.array([[0, 0, 0, 1.0]]))
-        expected = 'waypoints: a single waypoint needs the current position'
-        for _ in range(10):  # until this node's diagnostics subscription has matched
-            publisher.publish(request)
-            if wait_until(lambda: any(expected in m for m in messages), 2.0,
-                          lambda s: executor.spin_once(timeout_sec=s)):
-                break
-        rejection = next((m for m in messages if expected in m), messages)
-        assert '/mock_servo/joint_states' in rejection and 'send the start' in rejection
+        with _client_on_domain(domain, 'single_waypoint_client') as (node, spin):
+            messages = []
+            node.create_subscription(DiagnosticArray, '/diagnostics', lambda m: messages.extend(
+                s.message for s in m.status), 10)
+            publisher = node.create_publisher(PoseArray, '/jerk_planner/waypoints', 10)
+            assert wait_until(lambda: publisher.get_subscription_count() > 0, WAIT, spin)
+            geometry = load_platform(PARAMS)
+            request = pose_request(geometry.home_position[None, :],
+                                   np.array([[0, 0, 0, 1.0]]))
+            expected = 'waypoints: a single waypoint needs the current position'
+            for _ in range(10):  # until this node's diagnostics subscription has matched
+                publisher.publish(request)
+                if wait_until(lambda: any(expected in m for m in messages), 2.0, spin):
+                    break
+            rejection = next((m for m in messages if expected in m), messages)
+            assert '/mock_servo/joint_states' in rejection and 'send the start' in rejection
     finally:
-        rclpy.try_shutdown(context=context)
         stop_node(planner)
         stop_node(servo)
