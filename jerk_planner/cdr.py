@@ -13,14 +13,20 @@
 # limitations under the License.
 
 """
-CDR encoding of ``trajectory_msgs/JointTrajectory`` straight from numpy arrays.
+CDR encoding and decoding of ``trajectory_msgs/JointTrajectory`` straight from numpy arrays.
 
 A 10 s plan at 1 ms has 10,001 points; building them as rclpy message objects and
-serializing takes about 170 ms, this about 1 ms. The layout is plain little-endian CDR
-(XCDR1, as rmw_fastrtps and rosbag2 use): 4-byte encapsulation header, then each field
-aligned to its own size relative to the start of the data. The tests check it byte for
-byte against rosbags' serializer and read it back with rclpy and mcap_ros2.
+serializing takes about 170 ms, this about 1 ms. Reading one back through rclpy (or
+rosbags) objects takes 3 ms for 300 points and 29 ms for 4,001, which kept the mock
+servo's executor from its 1 kHz steps under a stream of plans; decoding here reads the
+arrays in place. The layout is plain little-endian CDR (XCDR1, as rmw_fastrtps and
+rosbag2 use): 4-byte encapsulation header, then each field aligned to its own size
+relative to the start of the data. The tests check it byte for byte against rosbags'
+serializer and read it back with rclpy and mcap_ros2.
 """
+
+from dataclasses import dataclass
+import struct
 
 import numpy as np
 
@@ -112,3 +118,83 @@ def encode_joint_trajectory(names, frame_id, stamp_ns, offsets_ns, positions, ve
         words[(base + duration) // 4] = seconds[rows].astype('<i4').view('<u4')
         words[(base + duration) // 4 + 1] = nanoseconds[rows]
     return _ENCAPSULATION + body[:offset].tobytes()
+
+
+@dataclass(frozen=True)
+class DecodedTrajectory:
+    """The fields of a JointTrajectory that a servo executes: arrays of shape (k, N)."""
+
+    names: tuple
+    frame_id: str
+    stamp_ns: int
+    positions: np.ndarray
+    velocities: np.ndarray
+    accelerations: np.ndarray
+
+
+def _read_string(data, offset):
+    offset = _align(offset, 4)
+    (length,) = struct.unpack_from('<I', data, offset)
+    if length == 0 or offset + 4 + length > len(data):
+        raise ValueError('string beyond the data')
+    return bytes(data[offset + 4:offset + 3 + length]).decode(), offset + 4 + length
+
+
+def decode_joint_trajectory(data: bytes):
+    """
+    Read a serialized JointTrajectory as arrays, without building message objects.
+
+    Only the common layout: little-endian, every point with as many positions,
+    velocities and accelerations as joint names and no effort. Returns a
+    :class:`DecodedTrajectory`, or None for any other message (deserialize it in full).
+    """
+    if data[:4] != _ENCAPSULATION or len(data) < 16:
+        return None
+    body = memoryview(data)[4:]
+    try:
+        seconds, nanoseconds = struct.unpack_from('<iI', body, 0)
+        frame_id, offset = _read_string(body, 8)
+        offset = _align(offset, 4)
+        (name_count,) = struct.unpack_from('<I', body, offset)
+        names, offset = [], offset + 4
+        for _ in range(name_count):
+            name, offset = _read_string(body, offset)
+            names.append(name)
+        offset = _align(offset, 4)
+        (count,) = struct.unpack_from('<I', body, offset)
+    except (struct.error, ValueError, UnicodeDecodeError):
+        return None
+    joints, offset = len(names), offset + 4
+    if count == 0 or joints == 0:
+        return None
+    # Points start 4-aligned and a point's layout depends only on its start modulo 8 (0 or
+    # 4), so the parities of the starts repeat after at most two points.
+    layouts = {parity: _point_layout(parity, joints) for parity in (0, 4)}
+    steps = {parity: layout[3] - parity for parity, layout in layouts.items()}
+    parities = [offset % 8]
+    while (following := (parities[-1] + steps[parities[-1]]) % 8) not in parities:
+        parities.append(following)
+    repeat = parities.index(following)
+    sequence = np.concatenate([parities[:repeat],
+                               np.resize(parities[repeat:], max(count - repeat, 0))])[:count]
+    sizes = np.where(sequence == 0, steps[0], steps[4]).astype(np.int64)
+    starts = offset + np.concatenate([[0], np.cumsum(sizes[:-1])])
+    if starts[-1] + sizes[-1] > len(body):
+        return None
+    # The last point's fields end 12 bytes before the data (effort count, time_from_start).
+    usable = len(body) // 8 * 8
+    words = np.frombuffer(body[:usable], dtype='<u4')
+    doubles = np.frombuffer(body[:usable], dtype='<f8')
+    fields = np.empty((3, count, joints))
+    columns = np.arange(joints)
+    for parity, (sequences, effort, _, _) in layouts.items():
+        rows = np.flatnonzero(starts % 8 == parity)
+        base = starts[rows] - parity
+        if np.any(words[(base + effort) // 4] != 0):
+            return None
+        for field, (length, start) in zip(fields, sequences):
+            if np.any(words[(base + length) // 4] != joints):
+                return None
+            field[rows] = doubles[((base + start) // 8)[:, None] + columns]
+    return DecodedTrajectory(tuple(names), frame_id,
+                             int(seconds) * 1_000_000_000 + int(nanoseconds), *fields)

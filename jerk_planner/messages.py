@@ -17,7 +17,10 @@
 from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 import numpy as np
+from rclpy.serialization import deserialize_message
+from trajectory_msgs.msg import JointTrajectory
 
+from .cdr import decode_joint_trajectory
 from .core.execution import SampledTrajectory
 
 NANOSECONDS = 1_000_000_000
@@ -34,6 +37,29 @@ def duration_message(nanoseconds: int) -> Duration:
 def diagnostic_status(name, level, message, values: dict) -> DiagnosticStatus:
     return DiagnosticStatus(level=level, name=name, message=message, hardware_id='',
                             values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
+
+
+def sampled_trajectory_from_cdr(data: bytes, period_ns: int, joint_names=None):
+    """
+    Return serialized JointTrajectory bytes as a :class:`SampledTrajectory` (or None).
+
+    As :func:`sampled_trajectory`, decoded straight into arrays (:mod:`.cdr`) when the
+    message has the common layout, through rclpy message objects otherwise.
+    """
+    decoded = decode_joint_trajectory(data)
+    if decoded is None:
+        return sampled_trajectory(deserialize_message(data, JointTrajectory), period_ns,
+                                  joint_names)
+    names = decoded.names
+    if joint_names is None:
+        joint_names = names
+    elif any(name not in names for name in joint_names):
+        return None
+    order = [names.index(name) for name in joint_names]
+    return SampledTrajectory(decoded.stamp_ns, tuple(joint_names),
+                             *(np.ascontiguousarray(values[:, order]) for values in (
+                                 decoded.positions, decoded.velocities,
+                                 decoded.accelerations)), period_ns)
 
 
 def sampled_trajectory(message, period_ns: int, joint_names=None):

@@ -45,14 +45,13 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
-from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from .core.execution import TrajectoryExecutor
 from .core.servo_model import ActuatorParameters, ServoModel
-from .messages import diagnostic_status, NANOSECONDS, sampled_trajectory
+from .messages import diagnostic_status, NANOSECONDS, sampled_trajectory_from_cdr
 from .planner_node import LATCHED, TRAJECTORY_QOS
 from .servo_log import open_servo_bag, RAW_TOPICS, TRAJECTORY_TOPIC, write_step
 
@@ -128,8 +127,7 @@ class MockServoNode(Node):
     def _on_trajectory(self, data):
         now = self.get_clock().now().nanoseconds
         self.bag.write_raw(TRAJECTORY_TOPIC, data, now)
-        trajectory = sampled_trajectory(deserialize_message(data, JointTrajectory),
-                                        self.period_ns)
+        trajectory = sampled_trajectory_from_cdr(data, self.period_ns)
         if trajectory is None:
             self.get_logger().warning('ignored a trajectory without points, velocities or '
                                       'accelerations')

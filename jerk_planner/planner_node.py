@@ -57,7 +57,7 @@ from .core.problem import Mode, ProblemError
 from .core.request import check_strokes, MotionState, plan_request
 from .core.stewart import check_reachable, KinematicsError
 from .core.streaming import horizon_problem, plan_horizon, STREAM_OPTIONS, with_stop
-from .messages import diagnostic_status, NANOSECONDS, sampled_trajectory
+from .messages import diagnostic_status, NANOSECONDS, sampled_trajectory_from_cdr
 from .waypoint_messages import (joint_waypoints_from_message, path_from_message,
                                 pose_arrays, poses_from_message)
 
@@ -183,8 +183,7 @@ class _StateReader:
         self.callback(data)
 
     def _on_trajectory(self, data):
-        self.trajectory = sampled_trajectory(deserialize_message(data, JointTrajectory),
-                                             self.period_ns, self.joint_names)
+        self.trajectory = sampled_trajectory_from_cdr(data, self.period_ns, self.joint_names)
 
     def read(self, moving):
         """
