@@ -95,6 +95,9 @@ SERVO_STATE_SNAP = 1e-6
 STATE_DISCOVERY_TIME = 10.0
 #: After that, how long (s) a read of the servo's state may wait for a fresh one.
 STATE_READ_TIME = 0.05
+#: How long (s) a first read waits for the first message of a servo publisher once it is
+#: discovered (a latched trajectory arrives after the match, not with the discovery).
+DISCOVERED_WAIT = 0.5
 ARRAY_KEYS = ('base_anchors', 'platform_anchors', 'home_position')
 RANGES = {'servo_period': (1e-4, 0.1), 'execution_time': (1e-3, 3600.0),
           'min_interval': (1e-5, 10.0), 'replan_lead_time': (1e-3, 10.0),
@@ -164,10 +167,10 @@ class _StateReader:
                  period_ns):
         self.node = rclpy.create_node('jerk_planner_servo_state', context=context)
         self.trajectory = None
+        self.topics = {'state': state_topic, 'trajectory': trajectory_topic}
         if trajectory_topic:
             self.node.create_subscription(JointTrajectory, trajectory_topic,
                                           self._on_trajectory, LATCHED, raw=True)
-        self.state_topic = state_topic
         self.node.create_subscription(JointState, state_topic, self._on_state, 1, raw=True)
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.node)
@@ -176,7 +179,7 @@ class _StateReader:
         self.period_ns = period_ns
         self.states_taken = 0
         self.waits_until = time.monotonic() + STATE_DISCOVERY_TIME
-        self.discovered_at = None
+        self.discovered_at = {}
 
     def _on_state(self, data):
         self.states_taken += 1
@@ -190,23 +193,35 @@ class _StateReader:
         Take the newest joint state and the newest trajectory received.
 
         Spins until a joint state newer than the last read is taken and, while
-        ``moving()`` says the servo moves, the trajectory it executes, for at most
-        :data:`STATE_READ_TIME`; until the servo's state publisher is discovered, up to
-        :data:`STATE_DISCOVERY_TIME` after the reader's start. A servo that is discovered
-        but publishes no state (the mock servo before its first trajectory) is not waited
-        for: that wait made the first plan 6-10 s late.
+        ``moving()`` says the servo moves, the trajectory it executes. Each is waited for
+        :data:`STATE_READ_TIME`, or until :data:`DISCOVERED_WAIT` after its publisher was
+        discovered, or, while it is not, up to :data:`STATE_DISCOVERY_TIME` after the
+        reader's start. So a servo that is discovered but publishes no state (the mock
+        servo before its first trajectory) is not waited for long: waiting for its state
+        made the first plan 6-10 s late.
         """
         taken = self.states_taken
         deadline = time.monotonic() + STATE_READ_TIME
-        while self.states_taken == taken or (self.trajectory is None and moving()):
+        while True:
+            missing = [kind for kind, needed in (
+                ('state', self.states_taken == taken),
+                ('trajectory', self.topics['trajectory'] and self.trajectory is None
+                 and moving())) if needed]
+            if not missing:
+                return
             now = time.monotonic()
-            if self.discovered_at is None and self.node.count_publishers(self.state_topic):
-                self.discovered_at = now
-            give_up = max(deadline, self.waits_until if self.discovered_at is None
-                          else self.discovered_at + STATE_READ_TIME)
+            give_up = max(deadline, *(self._waits_for(kind, now) for kind in missing))
             if now >= give_up:
                 return
             self.executor.spin_once(timeout_sec=min(give_up - now, STATE_READ_TIME))
+
+    def _waits_for(self, kind, now):
+        """Until when (monotonic s) to wait for the first message of the ``kind`` topic."""
+        if kind not in self.discovered_at and self.node.count_publishers(self.topics[kind]):
+            self.discovered_at[kind] = now
+        if kind in self.discovered_at:
+            return self.discovered_at[kind] + DISCOVERED_WAIT
+        return self.waits_until
 
     def command_from(self, earliest_ns):
         """Return the servo's command at its first step not before ``earliest_ns``, or None."""
