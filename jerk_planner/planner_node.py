@@ -95,8 +95,8 @@ SERVO_STATE_SNAP = 1e-6
 STATE_DISCOVERY_TIME = 10.0
 #: After that, how long (s) a read of the servo's state may wait for a fresh one.
 STATE_READ_TIME = 0.05
-#: How long (s) a first read waits for the first message of a servo publisher once it is
-#: discovered (a latched trajectory arrives after the match, not with the discovery).
+#: How long (s) a first read waits for a joint state once the servo's state publisher is
+#: discovered.
 DISCOVERED_WAIT = 0.5
 ARRAY_KEYS = ('base_anchors', 'platform_anchors', 'home_position')
 RANGES = {'servo_period': (1e-4, 0.1), 'execution_time': (1e-3, 3600.0),
@@ -167,7 +167,7 @@ class _StateReader:
                  period_ns):
         self.node = rclpy.create_node('jerk_planner_servo_state', context=context)
         self.trajectory = None
-        self.topics = {'state': state_topic, 'trajectory': trajectory_topic}
+        self.state_topic = state_topic
         if trajectory_topic:
             self.node.create_subscription(JointTrajectory, trajectory_topic,
                                           self._on_trajectory, LATCHED, raw=True)
@@ -179,7 +179,7 @@ class _StateReader:
         self.period_ns = period_ns
         self.states_taken = 0
         self.waits_until = time.monotonic() + STATE_DISCOVERY_TIME
-        self.discovered_at = {}
+        self.discovered_at = None
 
     def _on_state(self, data):
         self.states_taken += 1
@@ -193,35 +193,27 @@ class _StateReader:
         Take the newest joint state and the newest trajectory received.
 
         Spins until a joint state newer than the last read is taken and, while
-        ``moving()`` says the servo moves, the trajectory it executes. Each is waited for
-        :data:`STATE_READ_TIME`, or until :data:`DISCOVERED_WAIT` after its publisher was
-        discovered, or, while it is not, up to :data:`STATE_DISCOVERY_TIME` after the
-        reader's start. So a servo that is discovered but publishes no state (the mock
-        servo before its first trajectory) is not waited for long: waiting for its state
-        made the first plan 6-10 s late.
+        ``moving()`` says the servo moves, the trajectory it executes, for
+        :data:`STATE_READ_TIME`, or longer in the first :data:`STATE_DISCOVERY_TIME` after
+        the reader's start: for the trajectory all that time (a latched 20 s plan, 20,001
+        points, had not arrived 0.5 s after the state publisher's discovery), for a state until
+        :data:`DISCOVERED_WAIT` after its publisher was discovered. So a servo that is
+        discovered but publishes no state (the mock servo before its first trajectory) is
+        not waited for long: waiting for its state made the first plan 6-10 s late.
         """
         taken = self.states_taken
         deadline = time.monotonic() + STATE_READ_TIME
-        while True:
-            missing = [kind for kind, needed in (
-                ('state', self.states_taken == taken),
-                ('trajectory', self.topics['trajectory'] and self.trajectory is None
-                 and moving())) if needed]
-            if not missing:
-                return
+        while self.states_taken == taken or (self.trajectory is None and moving()):
             now = time.monotonic()
-            give_up = max(deadline, *(self._waits_for(kind, now) for kind in missing))
+            if self.discovered_at is None and self.node.count_publishers(self.state_topic):
+                self.discovered_at = now
+            if (self.trajectory is None and moving()) or self.discovered_at is None:
+                give_up = max(deadline, self.waits_until)
+            else:
+                give_up = max(deadline, self.discovered_at + DISCOVERED_WAIT)
             if now >= give_up:
                 return
             self.executor.spin_once(timeout_sec=min(give_up - now, STATE_READ_TIME))
-
-    def _waits_for(self, kind, now):
-        """Until when (monotonic s) to wait for the first message of the ``kind`` topic."""
-        if kind not in self.discovered_at and self.node.count_publishers(self.topics[kind]):
-            self.discovered_at[kind] = now
-        if kind in self.discovered_at:
-            return self.discovered_at[kind] + DISCOVERED_WAIT
-        return self.waits_until
 
     def command_from(self, earliest_ns):
         """Return the servo's command at its first step not before ``earliest_ns``, or None."""
