@@ -28,7 +28,7 @@ setup(
         ('share/' + package_name + '/config', glob('config/*.yaml') + glob('config/*.xml')),
     ],
     python_requires='>=3.10',
-    # casadi ships IPOPT (with MUMPS), the default (full-space) solver.
+    # casadi: the default solvers, SQP with DAQP for a few via points and IPOPT (MUMPS).
     install_requires=['numpy', 'scipy', 'casadi', 'mcap', 'mcap-ros2-support', 'rosbags',
                       'pyyaml', 'matplotlib', 'setuptools'],
     extras_require={

@@ -50,16 +50,8 @@ def sampled_trajectory_from_cdr(data: bytes, period_ns: int, joint_names=None):
     if decoded is None:
         return sampled_trajectory(deserialize_message(data, JointTrajectory), period_ns,
                                   joint_names)
-    names = decoded.names
-    if joint_names is None:
-        joint_names = names
-    elif any(name not in names for name in joint_names):
-        return None
-    order = [names.index(name) for name in joint_names]
-    return SampledTrajectory(decoded.stamp_ns, tuple(joint_names),
-                             *(np.ascontiguousarray(values[:, order]) for values in (
-                                 decoded.positions, decoded.velocities,
-                                 decoded.accelerations)), period_ns)
+    return _in_joint_order(decoded.stamp_ns, decoded.names, (
+        decoded.positions, decoded.velocities, decoded.accelerations), period_ns, joint_names)
 
 
 def sampled_trajectory(message, period_ns: int, joint_names=None):
@@ -74,16 +66,19 @@ def sampled_trajectory(message, period_ns: int, joint_names=None):
     if not points or any(len(p.velocities) != len(names) or len(p.accelerations)
                          != len(names) for p in points):
         return None
+    fields = [np.array([getattr(p, field) for p in points], dtype=float)
+              for field in ('positions', 'velocities', 'accelerations')]
+    return _in_joint_order(time_nanoseconds(message.header.stamp), names, fields, period_ns,
+                           joint_names)
+
+
+def _in_joint_order(stamp_ns, names, fields, period_ns, joint_names):
+    """Return the (k, N) ``fields`` with columns in ``joint_names`` order, or None if absent."""
     if joint_names is None:
         joint_names = names
     elif any(name not in names for name in joint_names):
         return None
     order = [names.index(name) for name in joint_names]
-
-    def columns(field):
-        values = np.array([getattr(p, field) for p in points], dtype=float)
-        return np.ascontiguousarray(values[:, order])
-
-    return SampledTrajectory(time_nanoseconds(message.header.stamp), tuple(joint_names),
-                             columns('positions'), columns('velocities'),
-                             columns('accelerations'), period_ns)
+    return SampledTrajectory(stamp_ns, tuple(joint_names),
+                             *(np.ascontiguousarray(values[:, order]) for values in fields),
+                             period_ns)

@@ -15,7 +15,6 @@
 """The dense SQP (reduced problem, exact Hessian) solves the same problem as the others (#6)."""
 
 from jerk_planner.core import dense_sqp, full_space
-from jerk_planner.core.objective import jerk_integral
 from jerk_planner.core.planner import (_uses_dense_sqp, plan, PlanStatus, prepare_solvers,
                                        proportional_intervals, SOLVER_MARGIN)
 from jerk_planner.core.problem import Boundary
@@ -62,8 +61,8 @@ def test_the_dense_sqp_reaches_the_objective_of_slsqp_and_ipopt(point_count, tim
                                                                 boundary):
     problem = smooth_problem(point_count, time_factor, boundary=boundary)
     h0 = proportional_intervals(problem, problem.execution_time)
-    dense = dense_sqp.solve_dense(problem, h0, jerk_integral(
-        solve_spline(problem.waypoints, h0, problem.boundary)), SOLVER_MARGIN)
+    dense = dense_sqp.solve_dense(
+        problem, solve_spline(problem.waypoints, h0, problem.boundary), SOLVER_MARGIN)
     assert dense.converged, dense.message
     result = plan(problem, options=DENSE)
     np.testing.assert_allclose(result.spline.intervals, dense.intervals)
@@ -98,8 +97,8 @@ def test_a_failed_dense_solve_falls_back_to_ipopt(monkeypatch):
     calls = []
     solve_full_space = full_space.solve_full_space
 
-    def failing(problem, intervals, *args, **kwargs):
-        return full_space.NlpResult(intervals, False, -1, 'QP failed')
+    def failing(problem, start, *args, **kwargs):
+        return full_space.NlpResult(start.intervals, False, -1, 'QP failed')
 
     def counted(*args, **kwargs):
         calls.append(1)

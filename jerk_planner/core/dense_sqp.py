@@ -37,7 +37,9 @@ import functools
 import numpy as np
 
 from .full_space import NlpResult
+from .objective import jerk_integral
 from .problem import Problem
+from .spline import KnotSpline
 
 #: Above this many intervals the expressions (every row depends on every h) make each
 #: iteration slower than IPOPT's in full space.
@@ -152,7 +154,7 @@ def forget_solvers():
     _solver.cache_clear()
 
 
-def solve_dense(problem: Problem, intervals, reference: float, margin: float,
+def solve_dense(problem: Problem, start: KnotSpline, margin: float,
                 max_iterations: int = MAX_ITERATIONS, tolerance: float = 1e-10) -> NlpResult:
     """
     Minimise the jerk integral at a fixed T subject to the limits (paper Eq. 13-19) by SQP.
@@ -165,10 +167,9 @@ def solve_dense(problem: Problem, intervals, reference: float, margin: float,
     ----------
     problem : Problem
         A problem without anchoring, with at most :data:`DENSE_MAX_INTERVALS` intervals.
-    intervals : ndarray, shape (K,)
-        The start (s); its sum is T.
-    reference : float
-        The jerk integral at the start, which the objective is divided by.
+    start : KnotSpline
+        The starting point: its intervals sum to T, and the objective is divided by its
+        jerk integral.
     margin, max_iterations, tolerance
         As for :func:`.full_space.solve_full_space`; the tolerance applies to both primal
         and dual infeasibility.
@@ -176,7 +177,8 @@ def solve_dense(problem: Problem, intervals, reference: float, margin: float,
     """
     count = problem.interval_count
     boundary, limits = problem.boundary, problem.limits
-    duration = float(np.sum(intervals))
+    duration = start.duration
+    reference = max(jerk_integral(start), 1e-300)
     parameters = np.concatenate([
         problem.waypoints.ravel(order='F'), boundary.start_velocity,
         boundary.start_acceleration, boundary.end_velocity, boundary.end_acceleration,
@@ -184,7 +186,7 @@ def solve_dense(problem: Problem, intervals, reference: float, margin: float,
     solver = _solver(count, problem.joint_count, max_iterations, tolerance)
     shrink = 1 - margin
     rows = solver.size_out('g')[0] - 1
-    result = solver(x0=intervals, p=parameters, lbx=np.full(count, problem.min_interval),
+    result = solver(x0=start.intervals, p=parameters, lbx=np.full(count, problem.min_interval),
                     ubx=np.full(count, np.inf),
                     lbg=np.concatenate([[duration], np.full(rows, -shrink)]),
                     ubg=np.concatenate([[duration], np.full(rows, shrink)]))

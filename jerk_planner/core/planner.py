@@ -35,6 +35,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 import enum
+import functools
 import logging
 import time
 
@@ -454,12 +455,8 @@ def _solve_in_casadi(model, h0, options, jerk_weight=1.0, time_weight=0.0):
     :data:`INFEASIBILITY_CHECK_MAX_INTERVALS` intervals.
     """
     problem = model.problem
-
-    def value(intervals):
-        return jerk_weight * jerk_integral(model.spline(intervals)) + time_weight * intervals.sum()
-
     if time_weight == 0 and _uses_dense_sqp(problem, options) and not options.out_of_time:
-        dense = dense_sqp.solve_dense(problem, h0, max(value(h0), 1e-300), SOLVER_MARGIN,
+        dense = dense_sqp.solve_dense(problem, model.spline(h0), SOLVER_MARGIN,
                                       max_iterations=min(options.max_iterations,
                                                          dense_sqp.MAX_ITERATIONS))
         if dense.converged and _exactly_feasible(model.spline(dense.intervals), problem):
@@ -470,6 +467,9 @@ def _solve_in_casadi(model, h0, options, jerk_weight=1.0, time_weight=0.0):
         return full_space.solve_full_space(
             problem, model.spline(intervals), SOLVER_MARGIN, jerk_weight, time_weight,
             max_iterations=options.max_iterations, deadline=options.deadline)
+
+    def value(intervals):
+        return jerk_weight * jerk_integral(model.spline(intervals)) + time_weight * intervals.sum()
 
     result = solve(h0)
     if result.message == full_space.ACCEPTABLE and not options.out_of_time:
@@ -678,20 +678,20 @@ def _solve_min_time(model, options):
     feasible start.
     """
     problem = model.problem
+    feasible = functools.cache(lambda: _feasible_start(model))
     if _uses_casadi(problem, options):
         scaled = _scaled_shape(model)
         found = _minimum_time_in_full_space(model, scaled, options)
         if found is None and not options.out_of_time:
             # From a start that meets every limit IPOPT converged in 4 of the 6 cases where
             # it had not from the scaled shape (30 start-in-motion requests of the node).
-            feasible = _feasible_start(model)
-            if feasible is not None and not np.allclose(feasible, scaled):
-                found = _minimum_time_in_full_space(model, feasible, options)
+            if feasible() is not None and not np.allclose(feasible(), scaled):
+                found = _minimum_time_in_full_space(model, feasible(), options)
         if found is not None:
             return found
     if problem.boundary.is_at_rest:
         return _solve_min_time_at_rest(model, options)
-    h0 = _feasible_start(model)
+    h0 = feasible()
     if h0 is None:
         return None, None
     scale = h0.sum()

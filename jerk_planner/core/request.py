@@ -254,7 +254,8 @@ def _plan_or_extend(problem, settings, options, times):
     result = _solve(problem, settings, replace(options, diagnose_infeasible=False), times)
     if result.status is not PlanStatus.INFEASIBLE:
         return result
-    fastest = fastest or _fastest(free, options)
+    if fastest is None:
+        fastest = _fastest(free, options)
     if not fastest.feasible:
         return replace(result, message=f'{result.message}; no feasible T found to extend '
                                        f'to: {fastest.message}')
