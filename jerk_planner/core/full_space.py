@@ -30,9 +30,12 @@ and every limit is local as well: the acceleration bound (Eq. 18) and the veloci
 the knots (Eq. 16) are bounds on variables, the jerk bound (Eq. 19) is the ratio
 (A_{i+1} - A_i) / (JC h_i) within +-1 (its linear form, |A_{i+1} - A_i| <= JC h_i, made
 IPOPT's minimum-time solves worse), and the interior velocity extremum (Eq. 17) depends on
-one interval. So are the objective terms (A_{i+1} - A_i)^2 / h_i (Eq. 15). Every Jacobian and
-Hessian is banded, and IPOPT (shipped in the casadi wheel, with MUMPS) solves the problem
-in a time that grows about linearly with K.
+one interval. So are the objective terms (A_{i+1} - A_i)^2 / h_i (Eq. 15). The knot times
+t_i are variables as well, with t_{i+1} = t_i + h_i among the equations, so that the total
+time T = t_K is a bound on one variable rather than a row in every h_i: with that dense row
+each evaluation of the constraint Jacobian took 10 ms at K = 300, without it 3.7 ms. Every
+Jacobian and Hessian is banded, and IPOPT (shipped in the casadi wheel, with MUMPS) solves
+the problem in a time that grows about linearly with K.
 
 It is the same problem as the reduced one: for given h the equations have exactly the
 spline of :func:`.spline.solve_spline` as their solution. The planner solves the spline
@@ -112,23 +115,27 @@ def _solver(interval_count: int, joint_count: int, max_iterations: int, toleranc
     """
     Build the IPOPT solver for one problem size, once: its data come as parameters.
 
-    Parameters p: the state scales (3N), the velocity and jerk limits (N each) and the
-    weights of the jerk integral and of T in the objective. Returns the solver and its
+    Variables x: the intervals h (s), the scaled knot states (3N per knot, knot by knot)
+    and the knot times scaled by the start's duration. Parameters p: the state scales (3N),
+    the velocity and jerk limits (N each), the start's duration (s) and the weights of the
+    jerk integral and of T in the objective. Returns the solver and its
     deadline callback, whose ``deadline`` attribute is set before each call.
     """
     import casadi as ca
     n = joint_count
     knots = interval_count + 1
-    x = ca.MX.sym('x', interval_count + 3 * n * knots)
-    p = ca.MX.sym('p', 5 * n + 2)
+    x = ca.MX.sym('x', interval_count + 3 * n * knots + knots)
+    p = ca.MX.sym('p', 5 * n + 3)
     h = x[:interval_count].T
-    states = ca.reshape(x[interval_count:], 3 * n, knots)
+    states = ca.reshape(x[interval_count:-knots], 3 * n, knots)
+    times = x[-knots:].T
     scale, velocity_limit, jerk_limit = p[:3 * n], p[3 * n:4 * n], p[4 * n:5 * n]
     mapped = _interval_function(n).map(interval_count, 'serial')
     equations, terms, ratios = mapped(h, states[:, :-1], states[:, 1:], scale,
                                       velocity_limit, jerk_limit)
-    duration = ca.sum2(h)
-    g = ca.vertcat(duration, ca.vec(equations), ca.vec(ratios))
+    duration = times[-1] * p[-3]
+    steps = (times[1:] - times[:-1] - h / p[-3]) * interval_count
+    g = ca.vec(ca.vertcat(equations, ratios, steps))
     deadline = _deadline_callback(x.numel(), g.numel())
     options = {'print_time': False, 'expand': interval_count <= EXPAND_MAX_INTERVALS,
                'ipopt.print_level': 0, 'ipopt.sb': 'yes',
@@ -260,23 +267,27 @@ def solve_full_space(problem: Problem, start: KnotSpline, margin: float,
     states = np.clip(states, lower, upper)
     reference = max(jerk_weight * jerk_integral(start) + time_weight * duration, 1e-300)
     parameters = np.concatenate([scale, problem.limits.velocity, problem.limits.jerk,
-                                 [jerk_weight / reference, time_weight / reference]])
+                                 [duration, jerk_weight / reference, time_weight / reference]])
     if deadline is not None and time.perf_counter() >= deadline:
         return NlpResult(start.intervals, False, 0, 'stopped at the deadline')
     solver, stop = _solver(count, n, max_iterations, tolerance)
     stop.deadline = deadline
     scaled = scale[:, None]
-    rows = 2 * n * count
     shrink = 1 - margin
-    total = [duration, duration] if time_weight == 0 else [0.0, np.inf]
+    # Per interval: the spline equations, the jerk and velocity ratios, the time step.
+    rows = np.tile(np.concatenate([np.zeros(2 * n), np.full(2 * n, shrink), [0.0]]), count)
+    times = np.concatenate([[0.0], np.cumsum(start.intervals)]) / duration
+    end_time = [1.0, 1.0] if time_weight == 0 else [0.0, np.inf]
     arguments = {
-        'x0': np.concatenate([start.intervals, (states / scaled).ravel(order='F')]),
+        'x0': np.concatenate([start.intervals, (states / scaled).ravel(order='F'), times]),
         'p': parameters,
         'lbx': np.concatenate([np.full(count, problem.min_interval),
-                               (lower / scaled).ravel(order='F')]),
-        'ubx': np.concatenate([np.full(count, np.inf), (upper / scaled).ravel(order='F')]),
-        'lbg': np.concatenate([total[:1], np.zeros(rows), np.full(rows, -shrink)]),
-        'ubg': np.concatenate([total[1:], np.zeros(rows), np.full(rows, shrink)]),
+                               (lower / scaled).ravel(order='F'),
+                               [0.0], np.full(count - 1, -np.inf), end_time[:1]]),
+        'ubx': np.concatenate([np.full(count, np.inf), (upper / scaled).ravel(order='F'),
+                               [0.0], np.full(count - 1, np.inf), end_time[1:]]),
+        'lbg': -rows,
+        'ubg': rows,
     }
     result = solver(**arguments)
     stats = solver.stats()

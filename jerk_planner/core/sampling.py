@@ -104,16 +104,21 @@ def _largest_magnitudes(values: np.ndarray) -> np.ndarray:
     Return the largest |value| of each column of a (k, N) array, by pairwise halving.
 
     numpy's reduction along the long axis of a narrow row-major array is 5x slower (200
-    against 40 us for 9,101 x 6).
+    against 40 us for 9,101 x 6). The halving runs block by block: |values| of a whole
+    long path would be a fresh array as large as the path (28 MB at K = 300), and its first
+    touch cost more than the halving.
     """
-    magnitudes = np.abs(values)
-    while magnitudes.shape[0] > 1:
-        half = magnitudes.shape[0] // 2
-        folded = np.maximum(magnitudes[:half], magnitudes[half:2 * half])
-        if magnitudes.shape[0] % 2:
-            folded[0] = np.maximum(folded[0], magnitudes[-1])
-        magnitudes = folded
-    return magnitudes[0]
+    largest = np.zeros(values.shape[1])
+    for first in range(0, values.shape[0], BLOCK_SAMPLES):
+        magnitudes = np.abs(values[first:first + BLOCK_SAMPLES])
+        while magnitudes.shape[0] > 1:
+            half = magnitudes.shape[0] // 2
+            folded = np.maximum(magnitudes[:half], magnitudes[half:2 * half])
+            if magnitudes.shape[0] % 2:
+                folded[0] = np.maximum(folded[0], magnitudes[-1])
+            magnitudes = folded
+        np.maximum(largest, magnitudes[0], out=largest)
+    return largest
 
 
 def sampled_peaks(samples: Samples, limits: Limits) -> Peaks:
