@@ -142,6 +142,18 @@ def test_an_unknown_formulation_names_the_field():
         SolverOptions(formulation='dense')
 
 
+def test_without_casadi_auto_falls_back_and_an_explicit_casadi_solver_is_refused(monkeypatch):
+    problem = smooth_problem(6, 1.5)
+    with_casadi = plan(problem)
+    monkeypatch.setattr(full_space, 'available', lambda: False)
+    for formulation in ('dense_sqp', 'full_space'):
+        with pytest.raises(ValueError, match=f"formulation: '{formulation}' needs casadi"):
+            SolverOptions(formulation=formulation)
+    without = plan(problem)
+    assert without.feasible
+    assert without.objective == pytest.approx(with_casadi.objective, rel=1e-6)
+
+
 @pytest.mark.parametrize('point_count, at_rest', [(4, True), (10, True), (10, False)])
 def test_minimum_time_in_full_space_matches_the_reduced_solver(point_count, at_rest):
     boundary = None if at_rest else Boundary(np.full(6, 0.3), np.full(6, -0.5),

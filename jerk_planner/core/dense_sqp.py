@@ -98,6 +98,14 @@ def _spline_expressions(h, waypoints, boundary):
     return positions, accelerations
 
 
+#: The dual tolerance is this many times the primal one. The dual infeasibility (the
+#: gradient of the Lagrangian, objective divided by its start value) stalls at 1-2e-10 by
+#: round-off, and the line search then fails (``Search_Direction_Becomes_Too_Small``):
+#: random K = 10 at 1.05-1.45 x its minimum T. With 10x, 84 of 85 random problems of 3-16
+#: intervals converge rather than 82, all within 3.5e-9 of IPOPT's objective.
+DUAL_TOLERANCE_FACTOR = 10
+
+
 @functools.lru_cache(maxsize=32)
 def _solver(interval_count: int, joint_count: int, max_iterations: int, tolerance: float):
     """
@@ -136,7 +144,8 @@ def _solver(interval_count: int, joint_count: int, max_iterations: int, toleranc
     options = {'qpsol': 'daqp', 'qpsol_options': {'error_on_fail': False},
                'convexify_strategy': 'eigen-clip', 'max_iter_ls': LINE_SEARCH_STEPS,
                'max_iter': max_iterations,
-               'tol_pr': tolerance, 'tol_du': tolerance, 'error_on_fail': False,
+               'tol_pr': tolerance, 'tol_du': DUAL_TOLERANCE_FACTOR * tolerance,
+               'error_on_fail': False,
                'print_header': False, 'print_iteration': False, 'print_status': False,
                'print_time': False}
     nlp = {'x': h, 'p': p, 'f': scale * jerk, 'g': g}
@@ -171,8 +180,8 @@ def solve_dense(problem: Problem, start: KnotSpline, margin: float,
         The starting point: its intervals sum to T, and the objective is divided by its
         jerk integral.
     margin, max_iterations, tolerance
-        As for :func:`.full_space.solve_full_space`; the tolerance applies to both primal
-        and dual infeasibility.
+        As for :func:`.full_space.solve_full_space`; the tolerance applies to the primal
+        infeasibility, :data:`DUAL_TOLERANCE_FACTOR` times it to the dual one.
 
     """
     count = problem.interval_count

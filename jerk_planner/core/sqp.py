@@ -26,6 +26,7 @@ import time
 import numpy as np
 from scipy.optimize import Bounds, minimize
 
+from . import full_space
 from .problem import Problem
 from .spline import KnotSpline, solve_spline, spline_sensitivity, SplineSensitivity
 
@@ -108,6 +109,9 @@ class SolverOptions:
         if self.formulation not in FORMULATIONS:
             raise ValueError(f'formulation: expected one of {", ".join(FORMULATIONS)}, '
                              f'got {self.formulation!r}')
+        if self.formulation in ('dense_sqp', 'full_space') and not full_space.available():
+            raise ValueError(f'formulation: {self.formulation!r} needs casadi, which is not '
+                             f"installed; use 'auto' or 'reduced', or pip install casadi")
 
     def within(self, seconds: float) -> SolverOptions:
         """Return these options with a deadline ``seconds`` from now (or the earlier one)."""
