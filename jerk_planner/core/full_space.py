@@ -50,15 +50,12 @@ import time
 
 import numpy as np
 
-from .objective import jerk_integral
 from .problem import Problem
 from .spline import KnotSpline
 
-#: Up to this many intervals the solver is expanded into scalar expressions (casadi SX):
-#: an iteration is then 2-4x faster and the one-off build 1.5-2x slower (K = 60: 28 against
-#: 70 ms per solve, 250 against 125 ms to build); beyond it the build would dominate
-#: (3.4 s at K = 1000).
-EXPAND_MAX_INTERVALS = 64
+#: Up to this many intervals the solver's functions are expanded into scalar expressions
+#: (casadi SX), whose calls cost less than the MX ones of the mapped intervals.
+EXPAND_MAX_INTERVALS = 16
 #: IPOPT's status when it stopped at its acceptable tolerance, not its tolerance.
 ACCEPTABLE = 'Solved_To_Acceptable_Level'
 #: IPOPT's status when its deadline stopped it.
@@ -84,30 +81,64 @@ class NlpResult:
 
 
 @functools.lru_cache(maxsize=8)
-def _interval_function(joint_count: int):
+def _interval_functions(joint_count: int):
     """
-    Equations, objective term and limit ratios of one interval, as a casadi function.
+    One interval's rows and objective term, and their derivatives, as casadi SX functions.
 
-    Inputs: h (s), the scaled states (q, v, A) at both knots, their scales and the limits.
+    The interval's variables are z = (h, scaled states at its start, at its end), 1 + 6N;
+    its data are the state scales (3N) and the velocity and jerk limits (N each). Its rows
+    are the two spline equations and the jerk and velocity ratios of every joint (4N), and
+    its objective term is (A_{i+1} - A_i)^2 / h summed over joints (Eq. 15). Returns the
+    functions ``value(z, data) -> (rows, term)``, ``gradient(z, data) -> d term / dz``,
+    ``jacobian(z, data) ->`` the nonzeros of d rows / dz and ``hessian(z, data, sigma,
+    multipliers) ->`` the nonzeros of the upper triangle of the Hessian of
+    sigma term + multipliers . rows, and the sparsity of the last two.
     """
     import casadi as ca
     n = joint_count
-    h = ca.SX.sym('h')
-    start, end = ca.SX.sym('start', 3 * n), ca.SX.sym('end', 3 * n)
+    z = ca.SX.sym('z', 1 + 6 * n)
+    h, start, end = z[0], z[1:1 + 3 * n], z[1 + 3 * n:]
     scale = ca.SX.sym('scale', 3 * n)
     velocity_limit, jerk_limit = ca.SX.sym('velocity_limit', n), ca.SX.sym('jerk_limit', n)
     q0, v0, a0 = (start[k * n:(k + 1) * n] * scale[k * n:(k + 1) * n] for k in range(3))
     q1, v1, a1 = (end[k * n:(k + 1) * n] * scale[k * n:(k + 1) * n] for k in range(3))
     step = a1 - a0
-    equations = ca.vertcat(
-        (q1 - q0 - v0 * h - h**2 * (2 * a0 + a1) / 6) / scale[:n],
-        (v1 - v0 - h * (a0 + a1) / 2) / scale[n:2 * n])
     # Stationary point of the velocity (Eq. 17): A(t*) = 0, clipped to the interval.
     offset = ca.fmin(ca.fmax(ca.if_else(step != 0, -a0 * h / step, 0), 0), h)
     extremum = v0 + a0 * offset + step * offset**2 / (2 * h)
-    ratios = ca.vertcat(step / (h * jerk_limit), extremum / velocity_limit)
-    return ca.Function('interval', [h, start, end, scale, velocity_limit, jerk_limit],
-                       [equations, ca.sumsqr(step) / h, ratios])
+    rows = ca.vertcat((q1 - q0 - v0 * h - h**2 * (2 * a0 + a1) / 6) / scale[:n],
+                      (v1 - v0 - h * (a0 + a1) / 2) / scale[n:2 * n],
+                      step / (h * jerk_limit), extremum / velocity_limit)
+    term = ca.sumsqr(step) / h
+    sigma, multipliers = ca.SX.sym('sigma'), ca.SX.sym('multipliers', 4 * n)
+    jacobian = ca.jacobian(rows, z)
+    hessian = ca.triu(ca.hessian(sigma * term + ca.dot(multipliers, rows), z)[0])
+    data = [z, scale, velocity_limit, jerk_limit]
+
+    def nonzeros(matrix):
+        return ca.vertcat(*(matrix.nz[k] for k in range(matrix.nnz())))
+
+    return (ca.Function('interval', data, [rows, term]),
+            ca.Function('interval_gradient', data, [ca.densify(ca.gradient(term, z))]),
+            ca.Function('interval_jacobian', data, [nonzeros(jacobian)]),
+            ca.Function('interval_hessian', data + [sigma, multipliers], [nonzeros(hessian)]),
+            jacobian.sparsity(), hessian.sparsity())
+
+
+def _assembled(rows, columns, shape, values):
+    """
+    Return the sparse matrix of ``values`` (a casadi column) added up at (rows, columns).
+
+    Entries at the same place are summed: the knot shared by two intervals gets both of
+    their Hessian blocks.
+    """
+    import casadi as ca
+    places, entry = np.unique(np.asarray(columns) * shape[0] + rows, return_inverse=True)
+    pattern = ca.Sparsity.triplet(*shape, (places % shape[0]).tolist(),
+                                  (places // shape[0]).tolist())
+    summing = ca.DM(ca.Sparsity.triplet(places.size, entry.size, entry.tolist(),
+                                        list(range(entry.size))), 1.0)
+    return ca.MX(pattern, ca.mtimes(summing, values))
 
 
 @functools.lru_cache(maxsize=32)
@@ -118,30 +149,86 @@ def _solver(interval_count: int, joint_count: int, max_iterations: int, toleranc
     Variables x: the intervals h (s), the scaled knot states (3N per knot, knot by knot)
     and the knot times scaled by the start's duration. Parameters p: the state scales (3N),
     the velocity and jerk limits (N each), the start's duration (s) and the weights of the
-    jerk integral and of T in the objective. Returns the solver and its
-    deadline callback, whose ``deadline`` attribute is set before each call.
+    jerk integral and of T in the objective. Returns the solver and its deadline callback,
+    whose ``deadline`` attribute is set before each call.
+
+    The gradient, constraint Jacobian and Hessian of the Lagrangian are assembled from each
+    interval's own (derived once, for one interval) rather than derived by casadi for the
+    whole problem: at K = 300 the Jacobian takes 1.4 against 3.9 ms, the Hessian 1.6
+    against 7.7 ms, and the build 0.03 against 0.14 s.
     """
     import casadi as ca
-    n = joint_count
-    knots = interval_count + 1
-    x = ca.MX.sym('x', interval_count + 3 * n * knots + knots)
+    n, count = joint_count, interval_count
+    knots = count + 1
+    variable_count = count + 3 * n * knots + knots
+    rows_per_interval = 4 * n + 1
+    row_count = count * rows_per_interval
+    x = ca.MX.sym('x', variable_count)
     p = ca.MX.sym('p', 5 * n + 3)
-    h = x[:interval_count].T
-    states = ca.reshape(x[interval_count:-knots], 3 * n, knots)
+    h = x[:count].T
+    states = ca.reshape(x[count:-knots], 3 * n, knots)
     times = x[-knots:].T
-    scale, velocity_limit, jerk_limit = p[:3 * n], p[3 * n:4 * n], p[4 * n:5 * n]
-    mapped = _interval_function(n).map(interval_count, 'serial')
-    equations, terms, ratios = mapped(h, states[:, :-1], states[:, 1:], scale,
-                                      velocity_limit, jerk_limit)
-    duration = times[-1] * p[-3]
-    steps = (times[1:] - times[:-1] - h / p[-3]) * interval_count
-    g = ca.vec(ca.vertcat(equations, ratios, steps))
-    deadline = _deadline_callback(x.numel(), g.numel())
-    options = {'print_time': False, 'expand': interval_count <= EXPAND_MAX_INTERVALS,
-               'ipopt.print_level': 0, 'ipopt.sb': 'yes',
-               'ipopt.max_iter': max_iterations, 'ipopt.tol': tolerance,
-               'iteration_callback': deadline}
-    nlp = {'x': x, 'p': p, 'f': p[-2] * ca.sum2(terms) + p[-1] * duration, 'g': g}
+    data = [p[:3 * n], p[3 * n:4 * n], p[4 * n:5 * n]]
+    duration, jerk_weight, time_weight = p[-3], p[-2], p[-1]
+    local = ca.vertcat(h, states[:, :-1], states[:, 1:])
+    value, gradient, jacobian, hessian, jacobian_pattern, hessian_pattern = (
+        _interval_functions(n))
+    rows, terms = value.map(count, 'serial')(local, *data)
+    g = ca.vec(ca.vertcat(rows, (times[1:] - times[:-1] - h / duration) * count))
+    f = jerk_weight * ca.sum2(terms) + time_weight * duration * times[-1]
+
+    interval = np.arange(count)
+    columns = np.vstack([interval, count + 3 * n * interval + np.arange(3 * n)[:, None],
+                         count + 3 * n * (interval + 1) + np.arange(3 * n)[:, None]])
+    time_columns = count + 3 * n * knots + np.arange(knots)
+    first_rows = interval * rows_per_interval
+
+    gradient_f = _assembled(
+        np.concatenate([columns.ravel(order='F'), time_columns[-1:]]),
+        np.zeros(columns.size + 1, dtype=int), (variable_count, 1),
+        ca.vertcat(jerk_weight * ca.vec(gradient.map(count, 'serial')(local, *data)),
+                   time_weight * duration))
+
+    local_rows = np.array(jacobian_pattern.row())
+    local_columns = np.array(jacobian_pattern.get_col())
+    step_rows = np.tile(first_rows + 4 * n, 3)
+    step_columns = np.concatenate([interval, time_columns[:-1], time_columns[1:]])
+    step_values = ca.vertcat(ca.repmat(-count / duration, count, 1),
+                             np.full(count, -count), np.full(count, count))
+    jacobian_g = _assembled(
+        np.concatenate([(first_rows + local_rows[:, None]).ravel(order='F'), step_rows]),
+        np.concatenate([columns[local_columns].ravel(order='F'), step_columns]),
+        (row_count, variable_count),
+        ca.vertcat(ca.vec(jacobian.map(count, 'serial')(local, *data)), step_values))
+
+    objective_multiplier = ca.MX.sym('lam_f')
+    multipliers = ca.MX.sym('lam_g', row_count)
+    # The local variables are in increasing global order, so the local upper triangle
+    # lands in the global one; the time rows are linear and add nothing.
+    hessian_values = hessian.map(count, 'serial')(
+        local, *data, ca.repmat(objective_multiplier * jerk_weight, 1, count),
+        ca.reshape(multipliers, rows_per_interval, count)[:4 * n, :])
+    hessian_lagrangian = _assembled(
+        columns[np.array(hessian_pattern.row())].ravel(order='F'),
+        columns[np.array(hessian_pattern.get_col())].ravel(order='F'),
+        (variable_count, variable_count), ca.vec(hessian_values))
+
+    derivatives = {
+        'grad_f': ca.Function('nlp_grad_f', [x, p], [f, ca.densify(gradient_f)],
+                              ['x', 'p'], ['f', 'grad_f_x']),
+        'jac_g': ca.Function('nlp_jac_g', [x, p], [g, jacobian_g], ['x', 'p'],
+                             ['g', 'jac_g_x']),
+        'hess_lag': ca.Function('nlp_hess_l', [x, p, objective_multiplier, multipliers],
+                                [hessian_lagrangian], ['x', 'p', 'lam_f', 'lam_g'],
+                                ['triu_hess_gamma_x_x'])}
+    expand = count <= EXPAND_MAX_INTERVALS
+    if expand:
+        derivatives = {name: function.expand() for name, function in derivatives.items()}
+    deadline = _deadline_callback(variable_count, row_count)
+    options = {'print_time': False, 'expand': expand, 'ipopt.print_level': 0,
+               'ipopt.sb': 'yes', 'ipopt.max_iter': max_iterations, 'ipopt.tol': tolerance,
+               'iteration_callback': deadline, **derivatives}
+    nlp = {'x': x, 'p': p, 'f': f, 'g': g}
     return ca.nlpsol('jerk_full_space', 'ipopt', nlp, options), deadline
 
 
@@ -265,7 +352,12 @@ def solve_full_space(problem: Problem, start: KnotSpline, margin: float,
     states = np.vstack([start.positions.T, start.velocities.T, start.accelerations.T])
     lower, upper = _state_bounds(problem, margin)
     states = np.clip(states, lower, upper)
-    reference = max(jerk_weight * jerk_integral(start) + time_weight * duration, 1e-300)
+    # The objective is divided by its value at the (clipped) start, so that it starts at 1:
+    # divided by the start spline's jerk integral instead, 1.3e5 for a 201-pose path whose
+    # clipped start has 56, IPOPT stopped at its acceptable level 6x above the optimum.
+    accelerations = states[2 * n:]
+    start_jerk = np.sum(np.diff(accelerations, axis=1)**2 / start.intervals)
+    reference = max(jerk_weight * start_jerk + time_weight * duration, 1e-300)
     parameters = np.concatenate([scale, problem.limits.velocity, problem.limits.jerk,
                                  [duration, jerk_weight / reference, time_weight / reference]])
     if deadline is not None and time.perf_counter() >= deadline:
