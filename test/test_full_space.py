@@ -53,6 +53,37 @@ def full_space_plan(problem):
     return evaluate(problem, solved.intervals)
 
 
+@pytest.mark.parametrize('interval_count', [4, full_space.EXPAND_MAX_INTERVALS + 4])
+def test_assembled_derivatives_match_finite_differences(interval_count):
+    """The gradient, Jacobian and Hessian built from one interval's are the problem's own."""
+    solver, _ = full_space._solver(interval_count, 2, 100, 1e-10)
+    f, g = solver.get_function('nlp_f'), solver.get_function('nlp_g')
+    gradient, jacobian = solver.get_function('nlp_grad_f'), solver.get_function('nlp_jac_g')
+    hessian = solver.get_function('nlp_hess_l')
+    rng = np.random.default_rng(3)
+    x = rng.uniform(0.5, 1.5, f.size1_in(0))
+    p = rng.uniform(0.5, 1.5, f.size1_in(1))
+    multipliers = rng.normal(size=g.size1_out(0))
+    step = 1e-6
+    shifts = np.eye(x.size) * step
+
+    def lagrangian_gradient(point):
+        return (0.7 * np.asarray(gradient(point, p)[1]).ravel()
+                + np.asarray(jacobian(point, p)[1]).T @ multipliers)
+
+    expected_gradient = [(float(f(x + d, p)) - float(f(x - d, p))) / (2 * step) for d in shifts]
+    expected_jacobian = np.column_stack([np.asarray(g(x + d, p) - g(x - d, p)).ravel()
+                                         / (2 * step) for d in shifts])
+    expected_hessian = np.column_stack([(lagrangian_gradient(x + d) - lagrangian_gradient(x - d))
+                                        / (2 * step) for d in shifts])
+    np.testing.assert_allclose(np.asarray(gradient(x, p)[1]).ravel(), expected_gradient,
+                               rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(np.asarray(jacobian(x, p)[1]), expected_jacobian, atol=1e-6)
+    upper = np.asarray(hessian(x, p, 0.7, multipliers))
+    np.testing.assert_allclose(np.triu(upper) + np.triu(upper, 1).T, expected_hessian,
+                               atol=1e-5)
+
+
 @pytest.mark.parametrize('point_count, time_factor, at_rest', [
     (4, 0.8, True), (12, 0.75, True), (12, 0.9, False), (45, 0.8, True), (45, 1.5, False)])
 def test_both_formulations_reach_the_same_objective_within_the_limits(
