@@ -73,7 +73,7 @@ TRAJECTORY_QOS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
                             reliability=ReliabilityPolicy.RELIABLE,
                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
 MAX_PLANNING_ATTEMPTS = 4
-#: Problem sizes whose solvers are built at start-up, on the planning thread (about 0.35 s
+#: Problem sizes whose solvers are built at start-up, on the planning thread (about 0.27 s
 #: for 6 joints): requests of 1-6 poses from a moving start (a via point more).
 PREPARED_INTERVALS = range(3, 9)
 #: How long a replan service call waits for its plan, s.

@@ -147,7 +147,10 @@ def _solver(interval_count: int, joint_count: int, max_iterations: int, toleranc
                'tol_pr': tolerance, 'tol_du': DUAL_TOLERANCE_FACTOR * tolerance,
                'error_on_fail': False,
                'print_header': False, 'print_iteration': False, 'print_status': False,
-               'print_time': False}
+               'print_time': False,
+               # A line-search trial step can make the spline NaN (casadi then shortens
+               # the step); the answer is checked on its own, the warning is only noise.
+               'show_eval_warnings': False}
     nlp = {'x': h, 'p': p, 'f': scale * jerk, 'g': g}
     return ca.nlpsol('jerk_dense_sqp', 'sqpmethod', nlp, options)
 
