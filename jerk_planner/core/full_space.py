@@ -171,12 +171,41 @@ def _solver(interval_count: int, joint_count: int, max_iterations: int, toleranc
     data = [p[:3 * n], p[3 * n:4 * n], p[4 * n:5 * n]]
     duration, jerk_weight, time_weight = p[-3], p[-2], p[-1]
     local = ca.vertcat(h, states[:, :-1], states[:, 1:])
-    value, gradient, jacobian, hessian, jacobian_pattern, hessian_pattern = (
-        _interval_functions(n))
+    value = _interval_functions(n)[0]
     rows, terms = value.map(count, 'serial')(local, *data)
     g = ca.vec(ca.vertcat(rows, (times[1:] - times[:-1] - h / duration) * count))
     f = jerk_weight * ca.sum2(terms) + time_weight * duration * times[-1]
+    derivatives = _derivatives(x, p, f, g, local, joint_count)
+    expand = count <= EXPAND_MAX_INTERVALS
+    if expand:
+        derivatives = {name: function.expand() for name, function in derivatives.items()}
+    deadline = _deadline_callback(variable_count, row_count)
+    options = {'print_time': False, 'expand': expand, 'ipopt.print_level': 0,
+               'ipopt.sb': 'yes', 'ipopt.max_iter': max_iterations, 'ipopt.tol': tolerance,
+               'iteration_callback': deadline, **derivatives}
+    nlp = {'x': x, 'p': p, 'f': f, 'g': g}
+    return ca.nlpsol('jerk_full_space', 'ipopt', nlp, options), deadline
 
+
+def _derivatives(x, p, f, g, local, joint_count: int):
+    """
+    Return IPOPT's gradient, constraint Jacobian and Lagrangian Hessian, assembled.
+
+    Each interval's own, from :func:`_interval_functions` mapped over the intervals
+    (``local``: their variables, one column each), is added up at its place in the whole;
+    the time-step rows are linear and their entries written directly. Returns the
+    functions by their casadi nlpsol option names.
+    """
+    import casadi as ca
+    n = joint_count
+    count = local.size2()
+    knots = count + 1
+    variable_count, row_count = x.numel(), g.numel()
+    rows_per_interval = 4 * n + 1
+    data = [p[:3 * n], p[3 * n:4 * n], p[4 * n:5 * n]]
+    duration, jerk_weight, time_weight = p[-3], p[-2], p[-1]
+    _, gradient, jacobian, hessian, jacobian_pattern, hessian_pattern = (
+        _interval_functions(n))
     interval = np.arange(count)
     columns = np.vstack([interval, count + 3 * n * interval + np.arange(3 * n)[:, None],
                          count + 3 * n * (interval + 1) + np.arange(3 * n)[:, None]])
@@ -213,7 +242,7 @@ def _solver(interval_count: int, joint_count: int, max_iterations: int, toleranc
         columns[np.array(hessian_pattern.get_col())].ravel(order='F'),
         (variable_count, variable_count), ca.vec(hessian_values))
 
-    derivatives = {
+    return {
         'grad_f': ca.Function('nlp_grad_f', [x, p], [f, ca.densify(gradient_f)],
                               ['x', 'p'], ['f', 'grad_f_x']),
         'jac_g': ca.Function('nlp_jac_g', [x, p], [g, jacobian_g], ['x', 'p'],
@@ -221,15 +250,6 @@ def _solver(interval_count: int, joint_count: int, max_iterations: int, toleranc
         'hess_lag': ca.Function('nlp_hess_l', [x, p, objective_multiplier, multipliers],
                                 [hessian_lagrangian], ['x', 'p', 'lam_f', 'lam_g'],
                                 ['triu_hess_gamma_x_x'])}
-    expand = count <= EXPAND_MAX_INTERVALS
-    if expand:
-        derivatives = {name: function.expand() for name, function in derivatives.items()}
-    deadline = _deadline_callback(variable_count, row_count)
-    options = {'print_time': False, 'expand': expand, 'ipopt.print_level': 0,
-               'ipopt.sb': 'yes', 'ipopt.max_iter': max_iterations, 'ipopt.tol': tolerance,
-               'iteration_callback': deadline, **derivatives}
-    nlp = {'x': x, 'p': p, 'f': f, 'g': g}
-    return ca.nlpsol('jerk_full_space', 'ipopt', nlp, options), deadline
 
 
 def prepare(interval_count: int, joint_count: int, max_iterations: int = 3000,
@@ -353,7 +373,7 @@ def solve_full_space(problem: Problem, start: KnotSpline, margin: float,
     lower, upper = _state_bounds(problem, margin)
     states = np.clip(states, lower, upper)
     # The objective is divided by its value at the (clipped) start, so that it starts at 1:
-    # divided by the start spline's jerk integral instead, 1.3e5 for a 201-pose path whose
+    # divided by the start spline's jerk integral instead, 1.3e8 for a 201-pose path whose
     # clipped start has 56, IPOPT stopped at its acceptable level 6x above the optimum.
     accelerations = states[2 * n:]
     start_jerk = np.sum(np.diff(accelerations, axis=1)**2 / start.intervals)
