@@ -106,6 +106,9 @@ def solver_rows(repeats: int):
 SCALE = (30, 100, 300, 1000)
 #: Above this many via points the reduced SLSQP (K^3) would take over a minute.
 REDUCED_MAX_POINTS = 300
+#: The reduced SLSQP of the long-path rows may run this long: at K = 300 it stopped at the
+#: default 200 iterations 2.4e-5 above the optimum, and converges in 299 (3.6e-10).
+REDUCED_LONG = SolverOptions(formulation='reduced', max_iterations=1000)
 
 
 def scale_rows(repeats: int = 3):
@@ -114,8 +117,9 @@ def scale_rows(repeats: int = 3):
 
     The default solver's first call at a size builds its IPOPT solver (cold: the cache is
     emptied before each of ``repeats`` calls, median); the median of as many calls that
-    reuse it is warm (one cold call took 0.88-1.33 s at K = 300 on the shared machine). The
-    reduced SLSQP runs once, where it fits in a minute. The growth exponent is
+    reuse it is warm (one cold call took 0.32-0.65 s at K = 300 on the shared machine). The
+    reduced SLSQP runs once, up to 1000 iterations, where it fits in a minute. The growth
+    exponent is
     log(t_K / t_prev) / log(K / K_prev) of the cold times.
     """
     def cold_plan(problem):
@@ -137,7 +141,7 @@ def scale_rows(repeats: int = 3):
                                            / np.log(k / previous['via_points']))
         if k <= REDUCED_MAX_POINTS:
             reduced_s, reduced = _median_time(
-                lambda: plan(problem, options=REDUCED), 1)
+                lambda: plan(problem, options=REDUCED_LONG), 1)
             row.update(reduced_s=reduced_s, reduced_objective=reduced.objective,
                        reduced_status=reduced.status.value,
                        relative_difference=(cold.objective - reduced.objective)
