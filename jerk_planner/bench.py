@@ -229,6 +229,7 @@ def latency_rows(requests: int):
 def _latency_rows(requests: int, arguments):
     """:func:`latency_rows` for one planner started with ``arguments``."""
     import os
+    import shutil
     import tempfile
     from scipy.spatial.transform import Rotation
     from .core.poses import load_platform
@@ -272,6 +273,9 @@ def _latency_rows(requests: int, arguments):
                          'p50_ms': float(np.percentile(latencies, 50) * 1e3),
                          'p99_ms': float(np.percentile(latencies, 99) * 1e3),
                          'max_ms': float(np.max(latencies) * 1e3)})
+    except Exception as error:
+        error.add_note(f'planner log: {work / "planner.log"}')
+        raise
     finally:
         client.close()
         stop_node(planner)
@@ -280,6 +284,8 @@ def _latency_rows(requests: int, arguments):
                 os.environ.pop(key, None)
             else:
                 os.environ[key] = value
+    # The planner's log is kept only where a run failed (the error names it).
+    shutil.rmtree(work, ignore_errors=True)
     return rows
 
 
