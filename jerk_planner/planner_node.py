@@ -73,8 +73,9 @@ TRAJECTORY_QOS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
                             reliability=ReliabilityPolicy.RELIABLE,
                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
 MAX_PLANNING_ATTEMPTS = 4
-#: Problem sizes whose solvers are built at start-up, on the planning thread (about 0.27 s
-#: for 6 joints): requests of 1-6 poses from a moving start (a via point more).
+#: Problem sizes whose solvers are built at start-up (about 0.3 s for 6 joints): requests
+#: of 1-6 poses from a moving start (a via point more). They are built before the node
+#: subscribes: built on the planning thread, they held up a request sent at once (0.29 s).
 PREPARED_INTERVALS = range(3, 9)
 #: How long a replan service call waits for its plan, s.
 REPLAN_TIMEOUT = 60.0
@@ -234,6 +235,11 @@ class PlannerNode(Node):
         self._declare_parameters()
         self.settings = PlannerSettings.from_parameters(self._parameter_values())
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        started = time.monotonic()
+        prepare_solvers(len(self.settings.joint_names), PREPARED_INTERVALS)
+        self.get_logger().info(f'solvers for {PREPARED_INTERVALS.start}-'
+                               f'{PREPARED_INTERVALS.stop - 1} intervals built in '
+                               f'{time.monotonic() - started:.2f} s')
         self.trajectory_publisher = self.create_publisher(
             JointTrajectory, '~/joint_trajectory', LATCHED)
         self.knot_publisher = self.create_publisher(JointTrajectory, '~/knot_trajectory',
@@ -437,11 +443,6 @@ class PlannerNode(Node):
             superseded.future.set_result((False, 'superseded by a newer request'))
 
     def _work(self):
-        started = time.monotonic()
-        prepare_solvers(len(self.settings.joint_names), PREPARED_INTERVALS)
-        self.get_logger().info(f'solvers for {PREPARED_INTERVALS.start}-'
-                               f'{PREPARED_INTERVALS.stop - 1} intervals built in '
-                               f'{time.monotonic() - started:.2f} s')
         while True:
             with self._condition:
                 while self._pending is None and not self._stopping:
