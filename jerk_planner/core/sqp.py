@@ -111,7 +111,7 @@ class SolverOptions:
                              f'got {self.formulation!r}')
         if self.formulation in ('dense_sqp', 'full_space') and not full_space.available():
             raise ValueError(f'formulation: {self.formulation!r} needs casadi, which is not '
-                             f"installed; use 'auto' or 'reduced', or pip install casadi")
+                             "installed; use 'auto' or 'reduced', or pip install casadi")
 
     def within(self, seconds: float) -> SolverOptions:
         """Return these options with a deadline ``seconds`` from now (or the earlier one)."""
