@@ -160,14 +160,14 @@ def test_an_exhausted_iteration_budget_never_yields_an_unverified_plan(case_a, i
 
 def test_a_solver_deadline_returns_the_verified_iterate_or_says_it_stopped():
     """Past its deadline SLSQP stops at its iterate, which is verified like any other (#7)."""
-    from jerk_planner.core.planner import _smoother_start
+    from jerk_planner.core.planner import proportional_intervals
     from jerk_planner.core.problem import Limits, Problem
-    from jerk_planner.core.sqp import IntervalModel, SolverOptions
+    from jerk_planner.core.sqp import SolverOptions
     waypoints = np.cumsum(np.random.default_rng(5).uniform(-0.05, 0.05, (8, 6)), axis=0)
     limits = Limits(np.full(6, 0.385), np.full(6, 3.0), np.full(6, 40.0))
-    for duration, feasible_start in ((2.4, False), (3.0, True)):
+    for duration, feasible_start in ((2.6, False), (3.0, True)):
         problem = Problem(waypoints, limits, execution_time=duration)
-        start = evaluate(problem, _smoother_start(IntervalModel(problem), duration))
+        start = evaluate(problem, proportional_intervals(problem, duration))
         assert start.feasible is feasible_start
         unlimited = plan(problem)
         stopped = plan(problem, options=SolverOptions().within(0.0))
@@ -179,27 +179,6 @@ def test_a_solver_deadline_returns_the_verified_iterate_or_says_it_stopped():
         else:
             assert not stopped.feasible
             assert stopped.message.endswith('(the solver stopped at its deadline)')
-
-
-def test_a_path_of_small_motions_starts_from_uniform_intervals():
-    """The Eq. 20 shape gives small gaps short intervals; the smoother start is taken."""
-    from jerk_planner.core.objective import jerk_integral
-    from jerk_planner.core.planner import _smoother_start
-    from jerk_planner.core.problem import Limits, Problem
-    from jerk_planner.core.sqp import IntervalModel
-    roll = 0.03 * np.sin(np.linspace(0, np.pi / 2, 41))
-    waypoints = np.column_stack([roll * (1 + 0.1 * joint) for joint in range(6)])
-    problem = Problem(waypoints, Limits(np.full(6, 0.385), np.full(6, 3.0), np.full(6, 40.0)),
-                      execution_time=4.0)
-    model = IntervalModel(problem)
-    proportional = proportional_intervals(problem, 4.0)
-    start = _smoother_start(model, 4.0)
-    np.testing.assert_allclose(start, 4.0 / start.size)
-    assert jerk_integral(model.spline(start)) < 1e-3 * jerk_integral(model.spline(proportional))
-    result, from_proportional = plan(problem), plan(problem, initial_intervals=proportional)
-    assert result.feasible and from_proportional.feasible
-    assert result.objective <= from_proportional.objective * (1 + 1e-9)
-    assert result.iterations < from_proportional.iterations
 
 
 def test_an_infeasible_report_never_names_a_peak_worse_than_its_start():

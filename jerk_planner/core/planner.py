@@ -207,20 +207,6 @@ def proportional_intervals(problem: Problem, duration: float = 1.0) -> np.ndarra
     return duration * shares / shares.sum()
 
 
-def _smoother_start(model, duration: float) -> np.ndarray:
-    """
-    Return the proportional (paper Eq. 20) or the uniform intervals, whichever has less jerk.
-
-    On a path of small motions (a 1-3 deg roll in 100 poses over 4 s) the proportional
-    shape gives the short gaps short intervals, and its jerk integral is about 1e4 times the
-    optimum: IPOPT then took 54-174 iterations, from the uniform intervals 25-48, to an
-    objective as low or up to 6e-4 lower.
-    """
-    proportional = proportional_intervals(model.problem, duration)
-    uniform = np.full(proportional.size, duration / proportional.size)
-    return min((proportional, uniform), key=lambda h: jerk_integral(model.spline(h)))
-
-
 class _LimitRows:
     """
     The limit rows bound(y) - signed ratio >= 0, over an active subset of them.
@@ -916,7 +902,7 @@ def _plan(problem: Problem, initial_intervals, options: SolverOptions) -> Plan:
         if initial_intervals is None and _is_anchored(problem):
             h0 = anchored_intervals(problem)
         elif initial_intervals is None:
-            h0 = _smoother_start(model, duration)
+            h0 = proportional_intervals(problem, duration)
         else:
             h0 = np.asarray(initial_intervals, dtype=float)
             h0 = h0 * duration / h0.sum()
