@@ -36,7 +36,7 @@ import functools
 
 import numpy as np
 
-from .full_space import NlpResult
+from .full_space import NlpResult, velocity_extremum
 from .objective import jerk_integral
 from .problem import Problem
 from .spline import KnotSpline
@@ -129,10 +129,7 @@ def _solver(interval_count: int, joint_count: int, max_iterations: int, toleranc
     step = accelerations[1:, :] - start
     velocities = ((positions[1:, :] - positions[:-1, :]) / durations
                   - durations * (2 * start + accelerations[1:, :]) / 6)
-    # Stationary point of the velocity (Eq. 17): A(t*) = 0, clipped to the interval.
-    offset = ca.fmin(ca.fmax(ca.if_else(step != 0, -start * durations / step, 0), 0),
-                     durations)
-    extremum = velocities + start * offset + step * offset**2 / (2 * durations)
+    extremum = velocity_extremum(velocities, start, step, durations)
     g = ca.vertcat(
         ca.sum1(h),
         ca.vec(velocities[1:, :] / ca.repmat(velocity_limit, count - 1, 1)),

@@ -80,6 +80,19 @@ class NlpResult:
     message: str
 
 
+def velocity_extremum(velocity, acceleration, step, h):
+    """
+    Return the velocity at the interval's stationary point (paper Eq. 17), symbolic.
+
+    ``velocity`` and ``acceleration`` at the interval's start, ``step`` its change of
+    acceleration over the interval of length ``h`` (casadi expressions, elementwise): the
+    point where A(t*) = 0, clipped to the interval.
+    """
+    import casadi as ca
+    offset = ca.fmin(ca.fmax(ca.if_else(step != 0, -acceleration * h / step, 0), 0), h)
+    return velocity + acceleration * offset + step * offset**2 / (2 * h)
+
+
 @functools.lru_cache(maxsize=8)
 def _interval_functions(joint_count: int):
     """
@@ -103,9 +116,7 @@ def _interval_functions(joint_count: int):
     q0, v0, a0 = (start[k * n:(k + 1) * n] * scale[k * n:(k + 1) * n] for k in range(3))
     q1, v1, a1 = (end[k * n:(k + 1) * n] * scale[k * n:(k + 1) * n] for k in range(3))
     step = a1 - a0
-    # Stationary point of the velocity (Eq. 17): A(t*) = 0, clipped to the interval.
-    offset = ca.fmin(ca.fmax(ca.if_else(step != 0, -a0 * h / step, 0), 0), h)
-    extremum = v0 + a0 * offset + step * offset**2 / (2 * h)
+    extremum = velocity_extremum(v0, a0, step, h)
     rows = ca.vertcat((q1 - q0 - v0 * h - h**2 * (2 * a0 + a1) / 6) / scale[:n],
                       (v1 - v0 - h * (a0 + a1) / 2) / scale[n:2 * n],
                       step / (h * jerk_limit), extremum / velocity_limit)

@@ -445,10 +445,10 @@ def _solve_in_casadi(model, h0, options, jerk_weight=1.0, time_weight=0.0):
     At a fixed T with few intervals the dense SQP (:mod:`.dense_sqp`) runs first; its
     answer is taken when it converged and meets every limit exactly (in 48 of 49 random
     fixed-time problems of 3-16 intervals, 3x faster than IPOPT, with the same objective to
-    2e-15). Otherwise, and for a free T, IPOPT in full space runs. IPOPT can stall at its
-    acceptable level well above the optimum (the 201-pose roll at T = 4 s: 29.17 m^2/s^5
-    after 61 iterations, 27.98 after a restart from there, which a further restart
-    confirms), so such an answer is solved once more from itself.
+    2e-15). Otherwise, and for a free T, IPOPT in full space runs. An answer IPOPT stops at
+    its acceptable level may lie well above the optimum (the 201-pose roll at T = 4 s did,
+    29.17 against 27.98 m^2/s^5, before its objective was scaled at the clipped start), so
+    such an answer is solved once more from itself.
 
     Returns the result, or None when the reduced SLSQP should run instead: IPOPT ended
     neither converged nor out of time, nor locally infeasible at a fixed T beyond
@@ -490,7 +490,7 @@ def prepare_solvers(joint_count: int, interval_counts,
     Build the casadi solvers of these problem sizes ahead of their first solve.
 
     A size's first solve builds its solvers otherwise: 17-140 ms for the dense SQP (3-16
-    intervals, 6 joints) and about 25 ms for IPOPT, which was the whole tail of the planner
+    intervals, 6 joints) and about 15 ms for IPOPT, which was the whole tail of the planner
     node's latency (the slowest 3 of 200 requests of 4 poses, 29-36 ms against at most 6).
     """
     if not full_space.available() or options.finite_differences or (
