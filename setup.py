@@ -30,7 +30,7 @@ setup(
     python_requires='>=3.10',
     # casadi: the default solvers, SQP with DAQP for a few via points and IPOPT (MUMPS).
     install_requires=['numpy', 'scipy', 'casadi', 'mcap', 'mcap-ros2-support', 'rosbags',
-                      'pyyaml', 'matplotlib', 'setuptools'],
+                      'pyyaml', 'matplotlib', 'threadpoolctl', 'setuptools'],
     extras_require={
         # The ROS 2 Jazzy wheels, for machines without a ROS install. On a ROS install,
         # rclpy and the messages come from there: do not install this extra.

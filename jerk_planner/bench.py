@@ -28,6 +28,7 @@ import time
 
 import numpy as np
 
+from . import thread_policy
 from .core import full_space
 from .core.planner import (minimum_feasible_time, plan, proportional_intervals,
                            scaled_feasible_time)
@@ -322,6 +323,7 @@ def main(argv=None):
     parser.add_argument('--out', default='runs/bench.json')
     parser.add_argument('--latency-requests', type=int, default=200)
     args = parser.parse_args(argv)
+    thread_policy.apply()
     rows = solver_rows(args.repeats)
     print('Solver speed: default (dense SQP up to 16 intervals, else IPOPT in full space) and '
           'reduced SLSQP with exact gradients vs SLSQP with finite differences (same model)')

@@ -22,6 +22,7 @@ import sys
 
 import numpy as np
 
+from . import thread_policy
 from .bag import BagError
 from .core import paper_cases
 from .core.planner import plan as plan_problem
@@ -237,6 +238,7 @@ def build_parser():
 
 
 def main(argv=None):
+    thread_policy.apply()
     args = build_parser().parse_args(argv)
     try:
         return args.run(args)

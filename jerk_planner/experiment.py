@@ -116,7 +116,13 @@ def _plans(settings, times, strokes):
 
 
 def run(out_dir, params=None) -> dict:
-    """Run every planner; write bags, a plot and ``summary.json`` into ``out_dir``."""
+    """
+    Run every planner; write bags, a plot, ``summary.json`` and ``timing.json`` into ``out_dir``.
+
+    ``summary.json`` holds only what the planners and the actuator model compute, so it is
+    the same on a quiet and on a loaded machine; the wall time of the streaming solves,
+    which is not, goes to ``timing.json``.
+    """
     out_dir = Path(out_dir)
     params = params or config_path('stewart_platform.yaml')
     settings = PlannerSettings.from_parameters(ros_parameters(read_yaml(params)))
@@ -136,7 +142,7 @@ def run(out_dir, params=None) -> dict:
             analysis.run.times < times[-1] - FREE_ENDS - 0.2)
         report = analysis.report
         results[name] = {
-            'bag': str(bag), 'analysis': analysis,
+            'bag': name, 'analysis': analysis,
             'roll_error_max_deg': float(report.pose.rotation_max_deg[0]),
             'roll_error_mean_deg': float(report.pose.rotation_mean_deg[0]),
             'reference_roll_error_max_deg': float(np.abs(error).max()),
@@ -165,15 +171,20 @@ def run(out_dir, params=None) -> dict:
                   out_dir / 'experiment.png')
     summary = {name: {k: v for k, v in values.items() if k != 'analysis'}
                for name, values in results.items()}
+    iterations = np.array([result.iterations for result in stream.plans])
     summary['streaming'].update(
-        solve_time_p50_ms=float(np.median(stream.solve_times) * 1e3),
-        solve_time_p99_ms=float(np.percentile(stream.solve_times, 99) * 1e3),
-        solve_time_max_ms=float(stream.solve_times.max() * 1e3),
+        solve_iterations_p50=float(np.median(iterations)),
+        solve_iterations_max=int(iterations.max()),
         lead_ms=STREAM.lead * 1e3, plans=len(stream.plans), dropped=stream.dropped,
         stalls=stream.stalls)
     summary['actuator'] = {k: getattr(actuator, k) for k in actuator.__dataclass_fields__}
     summary['actuator']['resonance_hz'] = actuator.resonance_hz
     (out_dir / 'summary.json').write_text(json.dumps(summary, indent=2))
+    timing = {'streaming_solve_time_p50_ms': float(np.median(stream.solve_times) * 1e3),
+              'streaming_solve_time_p99_ms': float(np.percentile(stream.solve_times, 99) * 1e3),
+              'streaming_solve_time_max_ms': float(stream.solve_times.max() * 1e3)}
+    (out_dir / 'timing.json').write_text(json.dumps(timing, indent=2))
+    summary['timing'] = timing
     summary['comparison'] = comparison_text(results['m_part']['analysis'],
                                             results['cubic_spline']['analysis'])
     return summary
@@ -219,9 +230,12 @@ def main(out_dir='runs/experiment') -> int:
     print("The paper's experiment: 10 deg sin(pi t) roll, 201 poses at 20 ms, servo 1 ms")
     print(summary_table(summary))
     stream = summary['streaming']
+    timing = summary['timing']
     print(f'\nstreaming: lag {stream["delay_s"] * 1e3:g} ms ({STREAM.horizon} cycles), solve '
-          f'p50 {stream["solve_time_p50_ms"]:.1f} ms, p99 {stream["solve_time_p99_ms"]:.1f} ms, '
-          f'max {stream["solve_time_max_ms"]:.0f} ms (lead {stream["lead_ms"]:g} ms); '
+          f'p50 {timing["streaming_solve_time_p50_ms"]:.1f} ms, '
+          f'p99 {timing["streaming_solve_time_p99_ms"]:.1f} ms, '
+          f'max {timing["streaming_solve_time_max_ms"]:.0f} ms (lead {stream["lead_ms"]:g} ms), '
+          f'{stream["solve_iterations_p50"]:g} iterations p50; '
           f'{stream["plans"]} plans, {stream["dropped"]} dropped, {stream["stalls"]} stalls')
     print(f'bags and plot: {out_dir}')
     return 0

@@ -49,6 +49,7 @@ from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
+from . import thread_policy
 from .core.execution import TrajectoryExecutor
 from .core.servo_model import ActuatorParameters, ServoModel
 from .messages import diagnostic_status, NANOSECONDS, sampled_trajectory_from_cdr
@@ -194,6 +195,7 @@ def main(args=None):
     # rclpy's own SIGINT handler raises KeyboardInterrupt wherever the main thread is, which
     # could cut a servo step's three bag records apart; the handlers here only ask the spin
     # loop to stop between callbacks, and the bag is finalised after it.
+    thread_policy.apply()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = threading.Event()
     for number in (signal.SIGINT, signal.SIGTERM):

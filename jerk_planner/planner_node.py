@@ -49,6 +49,7 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
+from . import thread_policy
 from .cdr import encode_joint_trajectory
 from .core.planner import prepare_solvers
 from .core.planner_settings import DEFAULTS, DESCRIPTIONS, PlannerSettings, READ_ONLY
@@ -637,6 +638,7 @@ class PlannerNode(Node):
 
 
 def main(args=None):
+    thread_policy.apply()
     sys.setswitchinterval(GIL_SWITCH_INTERVAL)
     rclpy.init(args=args)
     node = None

@@ -15,12 +15,15 @@
 import os
 import random
 
+from jerk_planner import thread_policy
 from jerk_planner.core.problem import Boundary, Limits, Problem
 from jerk_planner.core.problem_file import load_problem
 from jerk_planner.resources import config_path
 import numpy as np
 import pytest
 
+# The package's thread policy, as in every entry point (the nodes the tests start apply it too).
+thread_policy.apply()
 # Every test run gets its own DDS domain on localhost, before any rclpy participant exists.
 os.environ['ROS_DOMAIN_ID'] = str(random.SystemRandom().randint(1, 100))
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'

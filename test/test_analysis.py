@@ -163,7 +163,7 @@ def test_paper_experiment(tmp_path):
     assert summary['free_optimum']['reference_roll_error_middle_max_deg'] > 1
     streaming = summary['streaming']
     assert streaming['delay_s'] == pytest.approx(0.1)
-    assert streaming['stalls'] == 0
+    assert streaming['stalls'] == 0 and streaming['dropped'] == 0
     assert streaming['delayed_reference_roll_error_mean_deg'] < 0.5
     assert (tmp_path / 'experiment.png').stat().st_size > 20_000
     assert json.loads((tmp_path / 'summary.json').read_text())['actuator']['resonance_hz'] > 20

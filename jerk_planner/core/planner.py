@@ -61,6 +61,11 @@ SOLVER_MARGIN = 1e-7
 INFEASIBILITY_CHECK_MAX_INTERVALS = 40
 #: A limit row joins SLSQP's subproblem once its signed ratio reaches this share of its bound.
 ACTIVE_THRESHOLD = 0.5
+#: Restarts of the reduced minimum time from its shortest feasible iterate, while SLSQP
+#: stops unconverged and that iterate improves: from a moving start SLSQP's linearised
+#: limits often become incompatible part-way (a 10-point problem stopped there at
+#: T = 9.99 s with no limit active; restarted once, it converged at 7.22 s).
+MIN_TIME_RESTARTS = 4
 
 
 class PlanStatus(str, enum.Enum):
@@ -675,7 +680,8 @@ def _solve_min_time(model, options):
     meets every limit exactly. Otherwise the reduced solver runs, from a feasible start:
     without rest at both ends, time scaling is not exact and SLSQP works on h directly; the
     shortest feasible iterate it evaluates is kept, so the result is never longer than the
-    feasible start.
+    feasible start, and SLSQP restarts from it while it stops unconverged
+    (:data:`MIN_TIME_RESTARTS`).
     """
     problem = model.problem
     feasible = functools.cache(lambda: _feasible_start(model))
@@ -694,6 +700,23 @@ def _solve_min_time(model, options):
     h0 = feasible()
     if h0 is None:
         return None, None
+    iterations = 0
+    for _ in range(MIN_TIME_RESTARTS + 1):
+        h, result = _shortest_feasible_iterate(model, h0, options)
+        iterations += result.iterations
+        if result.converged or h.sum() >= h0.sum() * (1 - 1e-9) or options.out_of_time:
+            break
+        h0 = h
+    return h, replace(result, iterations=iterations)
+
+
+def _shortest_feasible_iterate(model, h0, options):
+    """
+    One SLSQP run of the reduced minimum time from feasible intervals ``h0`` (s).
+
+    Returns the shortest intervals evaluated that meet every limit, and the run's result.
+    """
+    problem = model.problem
     scale = h0.sum()
     best = {'intervals': h0}
 
