@@ -51,7 +51,8 @@ def _write_csv(plan, path):
 def _print_plan(plan):
     print(plan.message)
     print(f'status {plan.status.value}, T = {plan.execution_time:.6g} s, '
-          f'objective {plan.objective:.6g}, {plan.iterations} iterations, '
+          f'objective {plan.objective:.6g}, {plan.iterations} iterations of {plan.solver} '
+          f'({"converged" if plan.converged else "not converged"}), '
           f'{plan.solve_time_s * 1e3:.1f} ms')
     print('intervals [s]: ' + ', '.join(f'{h:.6g}' for h in plan.intervals))
     rows = []

@@ -604,6 +604,7 @@ class PlannerNode(Node):
         values = {'status': result.status.value, 'mode': result.problem.mode.value,
                   'execution_time': result.execution_time, 'objective': result.objective,
                   'solve_time_s': result.solve_time_s, 'iterations': result.iterations,
+                  'solver': result.solver, 'converged': result.converged,
                   'peak_ratio.velocity': ratios[0], 'peak_ratio.acceleration': ratios[1],
                   'peak_ratio.jerk': ratios[2]}
         if result.min_feasible_time is not None:

@@ -190,3 +190,65 @@ def test_an_infeasible_report_never_names_a_peak_worse_than_its_start():
     start = evaluate(problem, proportional_intervals(problem, problem.execution_time))
     assert result.best_ratio <= start.peaks.ratios.max() * (1 + 1e-9)
     assert 'the least peak found is' in result.message
+
+
+def _forced(monkeypatch, dense=None, full=None, reduced=None):
+    """Make each solver that is given a result return it (intervals from the call's start)."""
+    from jerk_planner.core import dense_sqp, full_space, planner
+    from jerk_planner.core.full_space import NlpResult
+    from jerk_planner.core.sqp import SqpResult
+    if dense is not None:
+        monkeypatch.setattr(dense_sqp, 'solve_dense', lambda problem, start, *args, **kw:
+                            NlpResult(start.intervals * dense[0], False, 40, dense[1],
+                                      'dense_sqp'))
+    if full is not None:
+        monkeypatch.setattr(full_space, 'solve_full_space', lambda problem, start, *args, **kw:
+                            NlpResult(start.intervals * full[0], False, 200, full[1]))
+    if reduced is not None:
+        monkeypatch.setattr(planner, 'minimize_sqp', lambda objective, x0, *args, **kw:
+                            SqpResult(np.asarray(x0) * reduced[0], False, 60, reduced[1]))
+
+
+def test_a_plan_names_its_solver_and_that_it_converged(case_a):
+    result = plan(case_a)
+    assert (result.solver, result.converged) == ('dense_sqp', True)
+    assert 'not the optimum' not in result.message
+    assert result.to_dict()['solver'] == 'dense_sqp' and result.to_dict()['converged'] is True
+
+
+def test_each_fallback_is_reported_and_never_presented_as_the_optimum(case_a, monkeypatch):
+    optimum = plan(case_a)
+    _forced(monkeypatch, dense=(1.0, 'Maximum_Iterations_Exceeded'))
+    full = plan(case_a)
+    assert (full.solver, full.converged) == ('full_space', True)
+    assert full.objective == pytest.approx(optimum.objective, rel=1e-6)
+    _forced(monkeypatch, full=(1.0, 'Restoration_Failed'))
+    reduced = plan(case_a)
+    assert (reduced.solver, reduced.converged) == ('reduced', True)
+    assert reduced.objective == pytest.approx(optimum.objective, rel=1e-4)
+    # At 1.5 x the paper's T the start intervals (Eq. 20) meet every limit.
+    slow = dataclasses.replace(case_a, execution_time=13.65)
+    slow_optimum = plan(slow)
+    _forced(monkeypatch, reduced=(1.0, 'Iteration limit reached'))
+    stalled = plan(slow)
+    assert stalled.feasible and (stalled.solver, stalled.converged) == ('reduced', False)
+    assert 'not the optimum: reduced stopped unconverged (Iteration limit reached)' in (
+        stalled.message)
+    assert stalled.objective > slow_optimum.objective * 1.01
+    _forced(monkeypatch, reduced=(np.nan, 'NaN'))
+    fallen = plan(slow)
+    assert fallen.feasible and (fallen.solver, fallen.converged) == ('start', False)
+    assert 'reduced ended unusable (NaN), these are the start intervals' in fallen.message
+    np.testing.assert_allclose(fallen.intervals, proportional_intervals(slow, 13.65))
+    assert fallen.to_dict()['converged'] is False and fallen.to_dict()['solver'] == 'start'
+
+
+def test_an_unconverged_minimum_time_says_so(monkeypatch):
+    rng = np.random.default_rng(3)
+    problem = random_problem(rng, 5, at_rest=False, mode=Mode.MIN_TIME, execution_time=None)
+    assert plan(problem).converged
+    _forced(monkeypatch, dense=(1.0, 'forced'), full=(np.nan, 'forced'),
+            reduced=(1.0, 'Inequality constraints incompatible'))
+    stalled = plan(problem)
+    assert stalled.feasible and not stalled.converged and stalled.solver == 'reduced'
+    assert 'not the optimum' in stalled.message

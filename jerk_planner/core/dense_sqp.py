@@ -48,6 +48,8 @@ DENSE_MAX_INTERVALS = 16
 #: on the node's 4-pose requests from a moving start at T = 4 s, whose optimum is 100x below
 #: the start; at T near its minimum the SQP can stall, and IPOPT takes over sooner.
 MAX_ITERATIONS = 40
+#: How a plan names this formulation (:attr:`.planner.Plan.solver`).
+SOLVER = 'dense_sqp'
 #: Backtracking steps of the line search (casadi's default, 3, took failed steps anyway and
 #: solved 14 of those 40 node requests; 10 solves 38).
 LINE_SEARCH_STEPS = 10
@@ -204,6 +206,6 @@ def solve_dense(problem: Problem, start: KnotSpline, margin: float,
         stats = solver.stats()
     except RuntimeError:
         # sqpmethod leaves its status unset when a QP fails (casadi 3.8).
-        return NlpResult(intervals, False, -1, 'QP failed')
+        return NlpResult(intervals, False, -1, 'QP failed', SOLVER)
     return NlpResult(intervals, bool(stats['success']), int(stats['iter_count']),
-                     str(stats['return_status']))
+                     str(stats['return_status']), SOLVER)

@@ -72,12 +72,17 @@ def available() -> bool:
 
 @dataclass(frozen=True)
 class NlpResult:
-    """A casadi solver's outcome: the intervals (s), whether it converged, iterations, status."""
+    """
+    A casadi solver's outcome: the intervals (s), whether it converged, iterations, status.
+
+    ``solver`` names the formulation (``'full_space'`` or ``'dense_sqp'``).
+    """
 
     intervals: np.ndarray
     converged: bool
     iterations: int
     message: str
+    solver: str = 'full_space'
 
 
 def velocity_extremum(velocity, acceleration, step, h):

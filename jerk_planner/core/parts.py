@@ -166,11 +166,13 @@ def plan_in_parts(problem: Problem, part_size: int, times=None,
     return join_plans(problem, parts, started)
 
 
-def join_plans(problem: Problem, parts, started: float) -> Plan:
+def join_plans(problem: Problem, parts, started: float, provenance=None) -> Plan:
     """
     Join consecutive plans that share their junction knots into one verified plan.
 
-    ``started`` is the ``time.perf_counter()`` reading when planning began.
+    ``started`` is the ``time.perf_counter()`` reading when planning began. The plan names
+    the solvers of its parts and has converged when all have, unless ``provenance`` (a
+    plan) gives its ``solver``, ``converged`` and message suffix instead.
     """
     offsets = np.cumsum([0] + [p.spline.times.size - 1 for p in parts[:-1]])
     spline = KnotSpline(np.concatenate([p.intervals for p in parts]),
@@ -185,8 +187,15 @@ def join_plans(problem: Problem, parts, started: float) -> Plan:
     status, message = PlanStatus.OK, (
         f'fixed_time T={spline.duration:g} s in {len(parts)} parts, peak ratios '
         f'v {worst[0]:.3f}, a {worst[1]:.3f}, j {worst[2]:.3f}')
+    solver = '+'.join(dict.fromkeys(p.solver for p in parts))
+    unconverged = sum(not p.converged for p in parts)
+    if provenance is not None:
+        solver, unconverged = provenance.solver, int(not provenance.converged)
+    if unconverged:
+        message += (f'; not the optimum: {solver} stopped unconverged in {unconverged} of '
+                    f'{len(parts)} parts')
     if not within_limits(peaks):
         status, message = PlanStatus.NOT_CONVERGED, f'verification failed: {message}'
     return Plan(problem, status, spline, sum(p.objective for p in parts), peaks, samples,
                 sum(p.iterations for p in parts), time.perf_counter() - started, message,
-                virtual_knots=virtual)
+                virtual_knots=virtual, solver=solver, converged=not unconverged)

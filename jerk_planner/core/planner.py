@@ -107,6 +107,14 @@ class Plan:
     best_ratio : float or None
         For an infeasible fixed-time request: the least largest ratio of a peak to its limit
         found at the requested T (a local minimax; the start where that ends worse).
+    solver : str
+        What produced the intervals: ``'dense_sqp'``, ``'full_space'`` or ``'reduced'``
+        (see :class:`.sqp.SolverOptions`), ``'start'`` when every solver's answer was
+        unusable and the start intervals are returned, ``'evaluated'`` for
+        :func:`evaluate`; several joined by ``+`` for a plan in parts.
+    converged : bool
+        Whether that solver reported convergence. A feasible plan that did not converge
+        meets every limit but is not the optimum of its mode, and its message says so.
 
     """
 
@@ -122,6 +130,8 @@ class Plan:
     min_feasible_time: float | None = None
     best_ratio: float | None = None
     virtual_knots: tuple = ()
+    solver: str = ''
+    converged: bool = False
 
     def __post_init__(self):
         if not self.virtual_knots:
@@ -182,6 +192,8 @@ class Plan:
                             'jerk': self.peaks.ratios[2].tolist()},
             'virtual_points': self.virtual_points.tolist(),
             'iterations': self.iterations,
+            'solver': self.solver,
+            'converged': self.converged,
             'solve_time_s': self.solve_time_s,
             'message': self.message,
         }
@@ -520,7 +532,7 @@ def _solve_fixed_time(model, duration, h0, options):
 def _as_sqp_result(result, scale=1.0) -> SqpResult:
     """Return a casadi solver's result in the reduced solver's terms: x = intervals / scale."""
     return SqpResult(result.intervals / scale, result.converged, result.iterations,
-                     f'casadi: {result.message}')
+                     f'casadi: {result.message}', result.solver)
 
 
 def _solve_minimax_ratio(model, duration, h0, options):
@@ -803,7 +815,28 @@ def _describe_peaks(peaks: Peaks) -> str:
     return f'peak ratios v {worst[0]:.3f}, a {worst[1]:.3f}, j {worst[2]:.3f}'
 
 
-def _finish(problem, spline, status, iterations, started, message, **extra) -> Plan:
+def _provenance(result: SqpResult, usable=True) -> dict:
+    """Return the ``solver`` and ``converged`` fields of a plan from the run that made it."""
+    if not usable:
+        return {'solver': 'start', 'converged': False,
+                'detail': f'{result.solver} ended unusable ({result.message}), these are the '
+                          'start intervals'}
+    converged = bool(result.converged)
+    return {'solver': result.solver, 'converged': converged,
+            'detail': '' if converged else f'{result.solver} stopped unconverged '
+                                           f'({result.message})'}
+
+
+def _finish(problem, spline, status, iterations, started, message, detail='',
+            **extra) -> Plan:
+    """
+    Verify ``spline`` on its servo-period samples and return the plan.
+
+    A feasible plan whose solver did not converge says so in its message (``detail``: how
+    the solver ended), so that it is never taken for the optimum.
+    """
+    if status is PlanStatus.OK and detail:
+        message += f'; not the optimum: {detail}'
     samples = sample(spline, problem.servo_period)
     peaks = sampled_peaks(samples, problem.limits)
     if status is PlanStatus.OK and not within_limits(peaks):
@@ -839,10 +872,13 @@ def _infeasible_fixed_time(model, duration, h0, iterations, started, options):
         if _exactly_feasible(candidate, problem):
             peaks = exact_peaks(candidate, problem.limits)
             return _finish(problem, candidate, PlanStatus.OK, iterations, started,
-                           f'fixed_time T={duration:g} s, {_describe_peaks(peaks)}')
+                           f'fixed_time T={duration:g} s, {_describe_peaks(peaks)}',
+                           **_provenance(retry))
         return _finish(problem, spline, PlanStatus.OK, iterations, started,
                        f'fixed_time T={duration:g} s (least-peak intervals), '
-                       f'{_describe_peaks(ratios)}')
+                       f'{_describe_peaks(ratios)}', solver=minimax.solver, converged=False,
+                       detail='the jerk optimum was not found, these are the least-peak '
+                              'intervals')
     if not _is_anchored(problem):
         t_min = minimum_feasible_time(problem, options)
         minimum = 'minimum feasible T = ' + ('unknown' if t_min is None else f'{t_min:.6g} s')
@@ -862,7 +898,8 @@ def _infeasible_fixed_time(model, duration, h0, iterations, started, options):
                f'{problem.joint_names[joint]} cannot be met, the least peak found is '
                f'{ratio:.3f} x the limit ({peak:.6g} > {limit_value:.6g}); {minimum}')
     return _finish(problem, spline, PlanStatus.INFEASIBLE, iterations, started, message,
-                   min_feasible_time=t_min, best_ratio=ratio)
+                   min_feasible_time=t_min, best_ratio=ratio, solver=minimax.solver,
+                   converged=bool(minimax.converged))
 
 
 def _usable(problem: Problem, intervals) -> bool:
@@ -933,18 +970,22 @@ def _plan(problem: Problem, initial_intervals, options: SolverOptions) -> Plan:
         h0 *= duration / h0.sum()
         result = _solve_fixed_time(model, duration, h0, options)
         h = result.x * duration
-        if not (_usable(problem, h) and abs(h.sum() - duration) <= 1e-6 * duration):
+        usable = _usable(problem, h) and abs(h.sum() - duration) <= 1e-6 * duration
+        if not usable:
             h = h0
+        provenance = _provenance(result, usable)
         spline = model.spline(h)
         if _exactly_feasible(spline, problem):
             return _finish(problem, spline, PlanStatus.OK, result.iterations, started,
                            f'fixed_time T={duration:g} s, '
-                           f'{_describe_peaks(exact_peaks(spline, problem.limits))}')
+                           f'{_describe_peaks(exact_peaks(spline, problem.limits))}',
+                           **provenance)
         if not options.diagnose_infeasible:
             limit, joint, ratio = exact_peaks(spline, problem.limits).worst()
             return _finish(problem, spline, PlanStatus.INFEASIBLE, result.iterations, started,
                            f'infeasible at T={duration:g} s: the {limit} limit of '
-                           f'{problem.joint_names[joint]} reaches {ratio:.3f} x its limit')
+                           f'{problem.joint_names[joint]} reaches {ratio:.3f} x its limit',
+                           **provenance)
         return _infeasible_fixed_time(model, duration, h0, result.iterations, started,
                                       options)
     if problem.mode is Mode.MIN_TIME:
@@ -956,7 +997,7 @@ def _plan(problem: Problem, initial_intervals, options: SolverOptions) -> Plan:
         return _finish(problem, spline, PlanStatus.OK, result.iterations, started,
                        f'min_time T={h.sum():.6g} s, '
                        f'{_describe_peaks(exact_peaks(spline, problem.limits))}',
-                       min_feasible_time=float(h.sum()))
+                       min_feasible_time=float(h.sum()), **_provenance(result))
     h, result = _solve_time_jerk(model, options)
     if h is None:
         return _no_feasible_time(model, started)
@@ -965,14 +1006,15 @@ def _plan(problem: Problem, initial_intervals, options: SolverOptions) -> Plan:
     return _finish(problem, spline, status, result.iterations, started,
                    f'time_jerk T={h.sum():.6g} s (weights time {problem.weights.time:g}, '
                    f'jerk {problem.weights.jerk:g}), '
-                   f'{_describe_peaks(exact_peaks(spline, problem.limits))}')
+                   f'{_describe_peaks(exact_peaks(spline, problem.limits))}',
+                   **_provenance(result))
 
 
 def _no_feasible_time(model, started):
     spline = model.spline(proportional_intervals(model.problem))
     return _finish(model.problem, spline, PlanStatus.INFEASIBLE, 0, started,
                    'no feasible execution time found: the end velocities and accelerations '
-                   'cannot be reconciled with the limits by stretching time')
+                   'cannot be reconciled with the limits by stretching time', solver='start')
 
 
 def evaluate(problem: Problem, intervals) -> Plan:
@@ -986,8 +1028,10 @@ def evaluate(problem: Problem, intervals) -> Plan:
     peaks = exact_peaks(spline, problem.limits)
     if within_limits(peaks):
         return _finish(problem, spline, PlanStatus.OK, 0, started,
-                       f'evaluated T={h.sum():g} s, {_describe_peaks(peaks)}')
+                       f'evaluated T={h.sum():g} s, {_describe_peaks(peaks)}',
+                       solver='evaluated')
     limit, joint, ratio = peaks.worst()
     return _finish(problem, spline, PlanStatus.INFEASIBLE, 0, started,
                    f'evaluated T={h.sum():g} s: the {limit} limit of '
-                   f'{problem.joint_names[joint]} is exceeded, {ratio:.3f} x the limit')
+                   f'{problem.joint_names[joint]} is exceeded, {ratio:.3f} x the limit',
+                   solver='evaluated')

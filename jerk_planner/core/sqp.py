@@ -127,12 +127,18 @@ class SolverOptions:
 
 @dataclass(frozen=True)
 class SqpResult:
-    """Outcome of one SLSQP run: the final iterate and how it ended."""
+    """
+    Outcome of one solver run: the final iterate and how it ended.
+
+    ``solver`` names the formulation that produced ``x``: ``'reduced'`` (SLSQP here), or
+    ``'dense_sqp'`` or ``'full_space'`` for a casadi result in these terms.
+    """
 
     x: np.ndarray
     converged: bool
     iterations: int
     message: str
+    solver: str = 'reduced'
 
 
 def minimize_sqp(objective, x0, lower_bounds, inequality=None, equality=None,

@@ -282,7 +282,8 @@ def with_stop(result: Plan, options: SolverOptions = STREAM_OPTIONS) -> Plan:
         (plan(stop, options=options) for stop in stops[::2]))
     for stop in candidates:
         if stop.feasible:
-            return join_plans(problem, [result, stop], time.perf_counter() - result.solve_time_s)
+            return join_plans(problem, [result, stop], time.perf_counter() - result.solve_time_s,
+                              provenance=result)
     return replace(result, status=PlanStatus.INFEASIBLE,
                    message=f'no stop at rest found after: {result.message}')
 
