@@ -25,7 +25,7 @@ import numpy as np
 from . import thread_policy
 from .bag import BagError
 from .core import paper_cases
-from .core.planner import plan as plan_problem
+from .core.planner import plan as plan_problem, prepare_solvers
 from .core.poses import load_platform, load_pose_problem
 from .core.problem import LIMIT_NAMES, ProblemError
 from .core.problem_file import load_problem
@@ -63,21 +63,39 @@ def _print_plan(plan):
                  'virtual 1', 'virtual 2'], rows))
 
 
-def _emit(plan, args, unit='unit'):
+def _emit(plan, args, unit='unit', source=None):
     if args.csv:
         _write_csv(plan, args.csv)
     if args.plot:
         from .plotting import plot_plan
         plot_plan(plan, args.plot, unit=unit)
     if args.json:
-        print(json.dumps(plan.to_dict()))
+        print(json.dumps({'problem': source, **plan.to_dict()} if source else plan.to_dict()))
     else:
+        if source:
+            print(f'== {source}')
         _print_plan(plan)
     return 0 if plan.feasible else 1
 
 
 def command_plan(args):
-    return _emit(plan_problem(load_problem(args.problem)), args)
+    """
+    Plan every problem file in turn, in one process (with ``--json``, JSON Lines).
+
+    Each problem's casadi solvers are built before it is solved, as the planner node builds
+    them at start-up, so ``solve_time_s`` is the time a request of that size takes there.
+    Exits 1 if any plan is infeasible.
+    """
+    if len(args.problem) > 1 and (args.csv or args.plot):
+        raise CommandError('--csv and --plot take one problem file, got '
+                           f'{len(args.problem)}')
+    problems = [load_problem(path) for path in args.problem]
+    status = 0
+    for path, problem in zip(args.problem, problems):
+        prepare_solvers(problem.joint_count, [problem.interval_count])
+        status = max(status, _emit(plan_problem(problem), args,
+                                   source=path if len(problems) > 1 else None))
+    return status
 
 
 def command_plan_poses(args):
@@ -187,7 +205,8 @@ def command_paper(args):
 
 
 def _output_options(parser):
-    parser.add_argument('--json', action='store_true', help='print one JSON object')
+    parser.add_argument('--json', action='store_true',
+                        help='print one JSON object a plan, one a line')
     parser.add_argument('--plot', metavar='PNG', help='write a plot of the plan')
     parser.add_argument('--csv', metavar='CSV', help='write the servo-period samples')
 
@@ -195,8 +214,10 @@ def _output_options(parser):
 def build_parser():
     parser = argparse.ArgumentParser(prog='jerk-planner', description=__doc__)
     commands = parser.add_subparsers(dest='command', required=True)
-    plan = commands.add_parser('plan', help='plan a joint-space problem file')
-    plan.add_argument('problem', help='problem YAML (README, "Problem files")')
+    plan = commands.add_parser('plan', help='plan joint-space problem files')
+    plan.add_argument('problem', nargs='+',
+                      help='problem YAML (README, "Problem files"); several are planned in '
+                           'turn, with --json one JSON object per line')
     _output_options(plan)
     plan.set_defaults(run=command_plan)
     poses = commands.add_parser('plan-poses', help='plan a Cartesian path of platform poses')

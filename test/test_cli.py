@@ -52,6 +52,30 @@ def test_plan_json_on_case_a(capsys):
     assert len(data['intervals']) == 5
 
 
+def test_plan_takes_several_files_and_prints_json_lines_in_order(capsys, monkeypatch):
+    import jerk_planner.cli as cli
+    calls = []
+    prepare, plan = cli.prepare_solvers, cli.plan_problem
+    monkeypatch.setattr(cli, 'prepare_solvers', lambda *args: calls.append(('prepare', *args))
+                        or prepare(*args))
+    monkeypatch.setattr(cli, 'plan_problem', lambda problem: calls.append(
+        ('plan', problem.interval_count)) or plan(problem))
+    files = [str(config_path(name)) for name in
+             ('gasparetto_6dof.yaml', 'stewart_paper.yaml', 'gasparetto_6dof.yaml')]
+    assert main(['plan', *files, '--json']) == 1
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == 3
+    plans = [json.loads(line) for line in lines]
+    assert [p['problem'] for p in plans] == files
+    assert [p['feasible'] for p in plans] == [True, False, True]
+    assert plans[0]['objective'] == plans[2]['objective']
+    assert all(p['solver'] and isinstance(p['converged'], bool) for p in plans)
+    # Each problem's solvers are built before it is solved, as the node builds them.
+    assert calls[:2] == [('prepare', 6, [5]), ('plan', 5)]
+    assert main(['plan', *files[:2], '--csv', 'x.csv']) == 2
+    assert '--csv and --plot take one problem file, got 2' in capsys.readouterr().err
+
+
 def test_plan_writes_csv_and_plot(tmp_path, capsys):
     csv, png = tmp_path / 'plan.csv', tmp_path / 'plan.png'
     assert main(['plan', str(config_path('gasparetto_6dof.yaml')), '--csv', str(csv),
