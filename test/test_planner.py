@@ -252,3 +252,20 @@ def test_an_unconverged_minimum_time_says_so(monkeypatch):
     stalled = plan(problem)
     assert stalled.feasible and not stalled.converged and stalled.solver == 'reduced'
     assert 'not the optimum' in stalled.message
+
+
+@pytest.mark.parametrize('mode', [Mode.MIN_TIME, Mode.TIME_JERK])
+@pytest.mark.parametrize('at_rest', [True, False])
+def test_a_free_execution_time_ends_on_the_servo_grid(mode, at_rest):
+    rng = np.random.default_rng(11)
+    for _ in range(6):
+        problem = random_problem(rng, int(rng.integers(2, 7)), at_rest=at_rest, mode=mode,
+                                 execution_time=None, servo_period=0.001)
+        result = plan(problem)
+        assert result.feasible, result.message
+        steps = result.execution_time / problem.servo_period
+        assert abs(steps - round(steps)) < 1e-9, (result.execution_time, result.message)
+        assert result.samples.times[-1] == result.execution_time
+        np.testing.assert_allclose(np.diff(result.samples.times), problem.servo_period,
+                                   rtol=1e-9)
+        assert_within_limits_on_samples(result)

@@ -49,6 +49,9 @@ def assert_continuous_within_limits(run, limits=LIMITS):
     assert np.all(steps <= limits.jerk * (1 + 1e-6))
     assert np.all(np.abs(np.diff(samples.velocities, axis=0)) <= limits.acceleration * 1e-3
                   * (1 + 1e-6))
+    for result in run.plans:
+        steps = result.execution_time / 1e-3
+        assert abs(steps - round(steps)) < 1e-9, result.message
     for k in range(1, len(run.plans)):
         before, after = run.plans[k - 1].spline.ppoly(), run.plans[k].spline.ppoly()
         offset = run.takeovers[k] - run.takeovers[k - 1]

@@ -19,9 +19,10 @@ Jerk-optimal interval scheduling (paper Sec. II, Eq. 13-20) and its two variants
 
 - ``fixed_time``: minimise the jerk integral (Eq. 15) subject to the velocity,
   acceleration and jerk limits (Eq. 16-19), sum h = T and h_i >= w (Eq. 14);
-- ``min_time``: the smallest T for which every limit holds (rounded up to the servo period
-  when that keeps the limits, which it does for rest-to-rest motion);
-- ``time_jerk``: minimise k_T T + k_J * jerk integral (Gasparetto and Zanotto 2008).
+- ``min_time``: the smallest T for which every limit holds, on the servo grid (the next
+  multiple of the servo period at which the limits hold);
+- ``time_jerk``: minimise k_T T + k_J * jerk integral (Gasparetto and Zanotto 2008), its
+  T likewise on the servo grid.
 
 The paper's SQP-F is, with casadi installed, SQP with an exact Hessian over h for a few
 via points (:mod:`.dense_sqp`) and IPOPT on the full-space formulation for more
@@ -66,6 +67,8 @@ ACTIVE_THRESHOLD = 0.5
 #: limits often become incompatible part-way (a 10-point problem stopped there at
 #: T = 9.99 s with no limit active; restarted once, it converged at 7.22 s).
 MIN_TIME_RESTARTS = 4
+#: Servo periods beyond the first multiple tried for a free T to end on the servo grid.
+GRID_STEPS = 3
 
 
 class PlanStatus(str, enum.Enum):
@@ -757,14 +760,29 @@ def _minimum_time_in_full_space(model, start, options):
     return result.intervals, _as_sqp_result(result)
 
 
-def _round_up_to_period(model, intervals):
-    """Stretch to the next multiple of the servo period when the limits still hold."""
+def _on_servo_grid(model, intervals, options):
+    """
+    Intervals whose total T is a whole number of servo periods, at or just above their own.
+
+    The node publishes every sample at ``k * servo_period``, the last one included. The
+    intervals are stretched to the next multiple of the period; where that breaks a limit
+    (a moving start or end does not scale with time), the jerk optimum at that T is solved,
+    and then at each of the next :data:`GRID_STEPS` periods. Returns ``intervals`` itself
+    when none of these meets every limit.
+    """
     problem = model.problem
-    duration = intervals.sum()
-    steps = np.ceil(duration / problem.servo_period - 1e-9)
-    stretched = intervals * (steps * problem.servo_period / duration)
-    if _exactly_feasible(model.spline(stretched), problem):
-        return stretched
+    period = problem.servo_period
+    steps = np.ceil(intervals.sum() / period - 1e-9)
+    for extra in range(GRID_STEPS):
+        duration = (steps + extra) * period
+        stretched = intervals * (duration / intervals.sum())
+        if _exactly_feasible(model.spline(stretched), problem):
+            return stretched
+        if options.out_of_time:
+            break
+        solved = _solve_fixed_time(model, duration, stretched, options).x * duration
+        if _usable(problem, solved) and _exactly_feasible(model.spline(solved), problem):
+            return solved
     return intervals
 
 
@@ -992,7 +1010,7 @@ def _plan(problem: Problem, initial_intervals, options: SolverOptions) -> Plan:
         h, result = _solve_min_time(model, options)
         if h is None:
             return _no_feasible_time(model, started)
-        h = _round_up_to_period(model, h)
+        h = _on_servo_grid(model, h, options)
         spline = model.spline(h)
         return _finish(problem, spline, PlanStatus.OK, result.iterations, started,
                        f'min_time T={h.sum():.6g} s, '
@@ -1001,6 +1019,8 @@ def _plan(problem: Problem, initial_intervals, options: SolverOptions) -> Plan:
     h, result = _solve_time_jerk(model, options)
     if h is None:
         return _no_feasible_time(model, started)
+    if _exactly_feasible(model.spline(h), problem):
+        h = _on_servo_grid(model, h, options)
     spline = model.spline(h)
     status = PlanStatus.OK if _exactly_feasible(spline, problem) else PlanStatus.NOT_CONVERGED
     return _finish(problem, spline, status, result.iterations, started,
