@@ -59,6 +59,28 @@ class BagError(Exception):
     """A bag cannot be read or written; the message names the file and the reason."""
 
 
+def remove_bag(directory) -> bool:
+    """
+    Remove the bag directory ``directory`` of an earlier run; return whether it existed.
+
+    Only a folder that holds nothing but MCAP files and a ``metadata.yaml`` is removed, so a
+    path that names anything else raises BagError instead of losing it.
+    """
+    directory = Path(directory)
+    if not directory.exists():
+        return False
+    entries = list(directory.iterdir()) if directory.is_dir() else [directory]
+    if not directory.is_dir() or any(
+            not entry.is_file() or (entry.suffix != '.mcap' and entry.name != 'metadata.yaml')
+            for entry in entries):
+        raise BagError(f'{directory}: exists and is not a bag of an earlier run (only MCAP '
+                       'files and metadata.yaml); remove it or choose another folder')
+    for entry in entries:
+        entry.unlink()
+    directory.rmdir()
+    return True
+
+
 class BagWriter:
     """Write one rosbag2 MCAP bag into ``directory`` (created; must not exist yet)."""
 

@@ -41,6 +41,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from .bag import remove_bag
 from .bag_analysis import analyze_bag, comparison_text
 from .baselines import cubic_spline_samples
 from .core.planner_settings import PlannerSettings
@@ -131,6 +132,9 @@ def run(out_dir, params=None) -> dict:
     strokes = check_reachable(geometry, positions, quaternions)
     period = settings.servo_period
     candidates, stream = _plans(settings, times, strokes)
+    replaced = [name for name in candidates if remove_bag(out_dir / name)]
+    if replaced:
+        print(f'replacing the bags of an earlier experiment in {out_dir}', flush=True)
     actuator = ActuatorParameters()
     results = {}
     for name, (samples, delay, retiming) in candidates.items():

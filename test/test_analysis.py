@@ -222,3 +222,18 @@ def test_large_bags_report_progress(tmp_path, capsys, monkeypatch):
     analyze_bag(tmp_path / 'bag')
     lines = [line for line in capsys.readouterr().err.splitlines() if line.endswith('%')]
     assert lines and lines[-1].endswith('0 %') and len(lines) <= 10
+
+
+def test_a_bag_of_an_earlier_run_is_replaced_and_nothing_else_is_removed(tmp_path):
+    from jerk_planner.bag import remove_bag
+    bag = open_servo_bag(tmp_path / 'run')
+    write_limits(bag, START, LIMITS)
+    bag.close()
+    assert remove_bag(tmp_path / 'run') and not (tmp_path / 'run').exists()
+    assert not remove_bag(tmp_path / 'run')
+    open_servo_bag(tmp_path / 'run').close()
+    (tmp_path / 'notes').mkdir()
+    (tmp_path / 'notes' / 'mine.txt').write_text('keep')
+    with pytest.raises(BagError, match='exists and is not a bag of an earlier run'):
+        remove_bag(tmp_path / 'notes')
+    assert (tmp_path / 'notes' / 'mine.txt').read_text() == 'keep'

@@ -223,7 +223,7 @@ def test_pose_stream_is_planned_over_a_receding_horizon(nodes):
     roll = np.radians(2.0) * (10 * s**3 - 15 * s**4 + 6 * s**5)
     quaternions = Rotation.from_euler('x', roll[:, None]).as_quat()
     position = geometry.home_position
-    first = len(client.plans)
+    first, messages_before = len(client.plans), len(client.planner_messages)
     started = time.monotonic()
     for index, quaternion in enumerate(quaternions):
         message = PoseStamped()
@@ -238,8 +238,11 @@ def test_pose_stream_is_planned_over_a_receding_horizon(nodes):
         client.plans[-1].points[-1].positions, target, atol=1e-9) and np.allclose(
         client.plans[-1].points[-1].velocities, 0, atol=1e-12), WAIT, 'the stop at rest')
     plans = client.plans[first:]
-    late = sum('too late for its takeover' in m for m in client.planner_messages)
-    print(f'pose_stream: {len(plans)} plans for {len(quaternions)} poses, {late} too late')
+    answers = client.planner_messages[messages_before:]
+    late = sum('too late for its takeover' in m for m in answers)
+    print(f'pose_stream: {len(plans)} plans for {len(quaternions)} poses, {late} too late; '
+          'not published: ' + '; '.join(m for m in answers if 'infeasible' in m
+                                        or 'too late' in m or 'dropped' in m))
     assert len(plans) - 1 >= 3
     for plan in plans:
         np.testing.assert_allclose(plan.points[-1].velocities, 0, atol=1e-12)
