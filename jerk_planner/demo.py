@@ -25,7 +25,6 @@ import os
 from pathlib import Path
 
 
-from .bag import remove_bag
 from .core.poses import load_platform, roll_trajectory
 from .core.problem_file import load_problem
 from .launch import isolated_environment, start_node, stop_node, wait_until
@@ -184,8 +183,6 @@ def run(out_dir) -> Path:
     os.environ.update(env)  # this process's own client joins the same domain
     print(f'ROS_DOMAIN_ID={env["ROS_DOMAIN_ID"]}, discovery on localhost only')
     params = str(config_path('stewart_platform.yaml'))
-    if remove_bag(out_dir / 'servo_bag'):
-        print(f'replacing the bag of an earlier demo in {out_dir}')
     planner = start_node('planner_node', ['--params-file', params], env, out_dir / 'planner.log')
     servo = start_node('mock_servo_node', ['-p', f'output_dir:={out_dir}', '-p',
                                            'bag_name:=servo_bag'], env, out_dir / 'servo.log')

@@ -15,9 +15,14 @@
 
 """Receding-horizon planning of a pose stream (issue #8)."""
 
+import dataclasses
+
 from jerk_planner.core.problem import Limits
 from jerk_planner.core.sampling import sampled_peaks
-from jerk_planner.core.streaming import run_stream, StreamSettings
+from jerk_planner.core.request import MotionState
+from jerk_planner.core.sqp import SolverOptions
+from jerk_planner.core.streaming import (catch_up, horizon_problem, plan_horizon, run_stream,
+                                        STREAM_OPTIONS, StreamSettings)
 import numpy as np
 import pytest
 
@@ -91,3 +96,42 @@ def test_stream_with_a_velocity_step_falls_behind_and_catches_up():
 def test_bad_stream_settings_are_rejected(arguments, message):
     with pytest.raises(ValueError, match=message):
         StreamSettings(*arguments)
+
+
+def _behind():
+    """A horizon whose start is at rest 10 mm short of a stream already moving on."""
+    points = smooth_stream()[20:31]
+    stream = StreamSettings(CYCLE, 8, lead=0.05)
+    start = MotionState(points[0] - [0.01, 0.0], np.zeros(2), np.zeros(2))
+    arrivals = np.arange(points.shape[0]) * CYCLE
+    return horizon_problem(points, arrivals, arrivals[-1] + stream.lead, start, stream,
+                           LIMITS), points
+
+
+def test_a_command_that_fell_behind_catches_up_in_milliseconds_under_a_deadline():
+    problem, points = _behind()
+    caught_up = catch_up(problem)
+    assert caught_up.feasible and caught_up.solver == 'evaluated'
+    assert caught_up.message.startswith('caught up: the newest point at ')
+    np.testing.assert_allclose(caught_up.spline.positions[-1], points[-1], atol=1e-12)
+    np.testing.assert_allclose(caught_up.spline.velocities[0], 0, atol=1e-12)
+    steps = caught_up.execution_time / 1e-3
+    assert abs(steps - round(steps)) < 1e-9
+    assert caught_up.execution_time >= problem.anchoring.nominal_times[-1] - 1e-12
+    # Under a deadline (the node's) it is the answer; offline the optimising fallbacks run.
+    timed = plan_horizon(problem, STREAM_OPTIONS.within(60.0))
+    assert timed.feasible and timed.message.startswith('caught up')
+    offline = plan_horizon(problem, STREAM_OPTIONS)
+    assert offline.feasible and not offline.message.startswith('caught up')
+    assert offline.execution_time <= timed.execution_time + 1e-9
+
+
+def test_the_catch_up_is_the_answer_where_the_optimising_fallbacks_fail(monkeypatch):
+    import jerk_planner.core.streaming as streaming
+    problem, _ = _behind()
+    failing = SolverOptions(max_iterations=0, diagnose_infeasible=False, formulation='reduced')
+    monkeypatch.setattr(streaming, 'plan', lambda problem, **kw: dataclasses.replace(
+        streaming.evaluate(problem, np.full(problem.interval_count, 1e-3)),
+        status=streaming.PlanStatus.INFEASIBLE))
+    result = plan_horizon(problem, failing)
+    assert result.feasible and result.message.startswith('caught up')

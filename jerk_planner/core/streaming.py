@@ -55,6 +55,10 @@ STREAM_OPTIONS = SolverOptions(diagnose_infeasible=False, max_iterations=60,
 #: A horizon exceeding a limit by more than this factor at its due times is not solved
 #: anchored (moving the knots gained at most 1.4 x in the measured cases) but stretched at once.
 HOPELESS_RATIO = 2.0
+#: A catch-up plan's duration grows by this factor per try, from the newest point's due time.
+CATCH_UP_STRETCH = 1.25
+#: Durations tried for a catch-up plan: up to 1.25^24 (about 200) x the due time.
+CATCH_UP_TRIES = 24
 #: Durations tried for a stop, in multiples of the estimated braking time.
 STOP_STRETCHES = (1.0, 1.5, 2.0, 3.0, 4.0)
 #: Shares of a stop's duration between its start, its two virtual knots and its end.
@@ -231,28 +235,69 @@ def plan_horizon(problem: Problem, options: SolverOptions = STREAM_OPTIONS) -> P
     T); failing that, reach the newest point as early as the limits allow, which is later
     than due (the command falls behind and catches up later); failing that too, also end
     at rest there. When the spline at the due times exceeds a limit by more than
-    :data:`HOPELESS_RATIO`, moving the knots cannot help, so the anchored solve is skipped.
-    Past the options' deadline no further fallback is tried.
+    :data:`HOPELESS_RATIO`, moving the knots cannot help, so the anchored solve is skipped,
+    and the evaluated :func:`catch_up` is found first. With a deadline (the node's) it is
+    the answer at once: the optimising fallbacks need 0.1-1.5 s for such a horizon, so
+    they ran out of time and the horizon was dropped. Without one (offline) they run,
+    since they catch up sooner, and the catch-up is the answer where they fail. Past the
+    options' deadline no further fallback is tried.
     """
     ratio = float(evaluate(problem, anchored_intervals(problem)).peaks.ratios.max())
+    caught_up = None
     if ratio > HOPELESS_RATIO:
         reason = f'at the due times a limit is exceeded {ratio:.3g} x'
+        caught_up = catch_up(problem)
+        if caught_up is not None and options.deadline is not None:
+            return replace(caught_up, message=f'{caught_up.message} (anchored: {reason})')
     else:
         anchored = plan(problem, options=options)
         if anchored.feasible or options.out_of_time:
             return anchored
         reason = anchored.message
+
+    def answer(result):
+        if not result.feasible and caught_up is not None:
+            result = caught_up
+        return replace(result, message=f'{result.message} (anchored: {reason})')
+
     free = plan(replace(problem, anchoring=replace(problem.anchoring, tolerance=np.inf)),
                 options=options)
     if free.feasible or options.out_of_time:
-        return replace(free, message=f'{free.message} (anchored: {reason})')
+        return answer(free)
     late = replace(problem, mode=Mode.MIN_TIME, execution_time=None, anchoring=None)
     result = plan(late, options=options)
-    if not (result.feasible or problem.boundary.is_at_rest):
+    if not (result.feasible or problem.boundary.is_at_rest or options.out_of_time):
         zeros = np.zeros(problem.joint_count)
         result = plan(replace(late, boundary=replace(
             late.boundary, end_velocity=zeros, end_acceleration=zeros)), options=options)
-    return replace(result, message=f'{result.message} (anchored: {reason})')
+    return answer(result)
+
+
+def catch_up(problem: Problem) -> Plan | None:
+    """
+    Reach the newest point as soon as an evaluated spline allows, or None if none does.
+
+    For a command that has fallen behind its stream (a dropped plan, a first pose away from
+    the platform, a gap): the spline from the start state straight to the newest point,
+    ending with the stream's velocity and acceleration there, at fixed
+    :data:`STOP_SHARES` of its duration, is evaluated without optimising (about a
+    millisecond each) for durations from the newest point's due time up by
+    :data:`CATCH_UP_STRETCH` per try. The command then reaches the newest point late, but
+    moving with the stream. The optimising fallbacks of :func:`plan_horizon` catch up
+    sooner, but need 0.1-1.5 s for such a horizon: under the node's deadline they failed,
+    and every horizon after the first late one was dropped.
+    """
+    period = problem.servo_period
+    due = float(problem.anchoring.nominal_times[-1])
+    newest = replace(problem, waypoints=problem.waypoints[[0, -1]], anchoring=None)
+    duration = max(np.ceil(due / period), 3) * period
+    for _ in range(CATCH_UP_TRIES):
+        attempt = evaluate(replace(newest, execution_time=duration), duration * STOP_SHARES)
+        if attempt.feasible:
+            return replace(attempt, message=f'caught up: the newest point at {duration:g} s, '
+                                            f'{duration - due:.3g} s after it is due')
+        duration = np.ceil(duration * CATCH_UP_STRETCH / period) * period
+    return None
 
 
 def with_stop(result: Plan, options: SolverOptions = STREAM_OPTIONS) -> Plan:
