@@ -18,11 +18,11 @@
 import dataclasses
 
 from jerk_planner.core.problem import Limits
-from jerk_planner.core.sampling import sampled_peaks
 from jerk_planner.core.request import MotionState
+from jerk_planner.core.sampling import sampled_peaks
 from jerk_planner.core.sqp import SolverOptions
-from jerk_planner.core.streaming import (catch_up, horizon_problem, plan_horizon, run_stream,
-                                        STREAM_OPTIONS, StreamSettings)
+from jerk_planner.core.streaming import (
+    catch_up, horizon_problem, plan_horizon, run_stream, STREAM_OPTIONS, StreamSettings)
 import numpy as np
 import pytest
 
@@ -99,7 +99,7 @@ def test_bad_stream_settings_are_rejected(arguments, message):
 
 
 def _behind():
-    """A horizon whose start is at rest 10 mm short of a stream already moving on."""
+    """Return a horizon whose start is at rest 10 mm short of a stream moving on."""
     points = smooth_stream()[20:31]
     stream = StreamSettings(CYCLE, 8, lead=0.05)
     start = MotionState(points[0] - [0.01, 0.0], np.zeros(2), np.zeros(2))
