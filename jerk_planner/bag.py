@@ -284,7 +284,7 @@ def recover_bag(path, out_dir) -> Path:
     Like ``ros2 bag reindex``, but also rewrites the MCAP file, so that readers that need
     ``metadata.yaml`` and the MCAP summary (rosbags, ``ros2 bag info``) read it. Messages
     are copied as recorded (raw CDR, same topics, types and offered QoS). Returns the new
-    bag's directory.
+    bag's directory; where nothing is readable, BagError, and no new bag is left.
     """
     file = mcap_file(path)
     writer = BagWriter(out_dir)
@@ -298,6 +298,9 @@ def recover_bag(path, out_dir) -> Path:
     try:
         _records(file, lambda r: schemas.__setitem__(r.id, r), on_channel,
                  lambda r: writer.write_raw(topics[r.channel_id], r.data, r.log_time))
-    finally:
+    except BaseException:
         writer.close()
+        remove_bag(writer.directory)
+        raise
+    writer.close()
     return writer.directory

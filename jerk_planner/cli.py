@@ -124,8 +124,8 @@ def command_replay(args):
 def command_recover(args):
     from .bag import mcap_file, recover_bag
     source = mcap_file(args.bag)
-    out = Path(args.out) if args.out else source.parent.with_name(
-        f'{source.parent.name}_recovered')
+    folder = source.parent.resolve()
+    out = Path(args.out) if args.out else folder.with_name(f'{folder.name}_recovered')
     print(f'recovered into {recover_bag(args.bag, out)}')
     return 0
 
@@ -264,12 +264,18 @@ def main(argv=None):
     args = build_parser().parse_args(argv)
     try:
         return args.run(args)
-    except (ProblemError, KinematicsError, CommandError, FileNotFoundError, BagError) as error:
-        print(f'jerk-planner {args.command}: error: {error}', file=sys.stderr)
-        return 2
     except BrokenPipeError:
         sys.stderr.close()
         return 0
+    except (ProblemError, KinematicsError, CommandError, BagError) as error:
+        print(f'jerk-planner {args.command}: error: {error}', file=sys.stderr)
+        return 2
+    except OSError as error:
+        reason = ('exists and is not a folder' if isinstance(error, FileExistsError)
+                  else error.strerror or error)
+        print(f'jerk-planner {args.command}: error: {error.filename or ""}: {reason}',
+              file=sys.stderr)
+        return 2
 
 
 if __name__ == '__main__':

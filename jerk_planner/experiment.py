@@ -125,6 +125,7 @@ def run(out_dir, params=None) -> dict:
     which is not, goes to ``timing.json``.
     """
     out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
     params = params or config_path('stewart_platform.yaml')
     settings = PlannerSettings.from_parameters(ros_parameters(read_yaml(params)))
     geometry = load_platform(params)

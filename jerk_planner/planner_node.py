@@ -52,10 +52,10 @@ from trajectory_msgs.msg import JointTrajectory
 from . import thread_policy
 from .cdr import encode_joint_trajectory
 from .core.planner import prepare_solvers
-from .core.planner_settings import DEFAULTS, DESCRIPTIONS, PlannerSettings, READ_ONLY
+from .core.planner_settings import DEFAULTS, DESCRIPTIONS, PlannerSettings, RANGES, READ_ONLY
 from .core.poses import PLATFORM_KEYS
 from .core.problem import Mode, ProblemError
-from .core.request import check_strokes, MotionState, plan_request
+from .core.request import check_request, check_strokes, MotionState, plan_request
 from .core.stewart import check_reachable, KinematicsError
 from .core.streaming import horizon_problem, plan_horizon, STREAM_OPTIONS, with_stop
 from .messages import diagnostic_status, NANOSECONDS, sampled_trajectory_from_cdr
@@ -89,6 +89,10 @@ PUBLISH_MARGIN = 0.01
 #: that reaches the servo after its start is joined part-way, and even 1 ms late that
 #: makes a jerk of up to twice the limit at the switch (measured in the servo's bag).
 TRANSPORT_MARGIN = 0.005
+#: A stream pose stamped further than this (s) from the node's clock is refused: the
+#: stream goes on, where a stamp 1e8 s ahead had ended it (every later pose came "before"
+#: it).
+STREAM_STAMP_SLACK = 1.0
 #: A first waypoint this close to the servo's reported position (m) is taken as its start.
 SERVO_STATE_SNAP = 1e-6
 #: How long after start-up (s) the first plan waits to discover the servo's joint-state
@@ -101,10 +105,6 @@ STATE_READ_TIME = 0.05
 #: discovered.
 DISCOVERED_WAIT = 0.5
 ARRAY_KEYS = ('base_anchors', 'platform_anchors', 'home_position')
-RANGES = {'servo_period': (1e-4, 0.1), 'execution_time': (1e-3, 3600.0),
-          'min_interval': (1e-5, 10.0), 'replan_lead_time': (1e-3, 10.0),
-          'weights.time': (1e-9, 1e9), 'weights.jerk': (1e-9, 1e9),
-          'solver_time_budget': (0.0, 3600.0)}
 
 
 @dataclass(frozen=True)
@@ -276,12 +276,12 @@ class PlannerNode(Node):
         for name, default in DEFAULTS.items():
             descriptor = ParameterDescriptor(description=DESCRIPTIONS[name],
                                              read_only=name in READ_ONLY)
-            if name in RANGES:
-                low, high = RANGES[name]
+            low, high = RANGES.get(name, (None, None))
+            if isinstance(low, int):
+                descriptor.integer_range = [IntegerRange(from_value=low, to_value=high)]
+            elif low is not None:
                 descriptor.floating_point_range = [FloatingPointRange(from_value=low,
                                                                       to_value=high)]
-            if name in ('part_size', 'max_waypoints'):
-                descriptor.integer_range = [IntegerRange(from_value=0, to_value=1_000_000)]
             self.declare_parameter(name, default, descriptor)
         for key in PLATFORM_KEYS:
             kind = Parameter.Type.DOUBLE_ARRAY if key in ARRAY_KEYS else Parameter.Type.DOUBLE
@@ -307,9 +307,9 @@ class PlannerNode(Node):
         self._on_pose_message(message, 'waypoints', poses_from_message)
 
     def _on_path(self, message):
-        self._on_pose_message(message, 'path', path_from_message)
+        self._on_pose_message(message, 'path', path_from_message, 'poses[-1].header.stamp')
 
-    def _on_pose_message(self, message, source, translate):
+    def _on_pose_message(self, message, source, translate, time_field='time_from_start'):
         settings = self.settings
         try:
             if settings.platform is None:
@@ -321,12 +321,15 @@ class PlannerNode(Node):
                 raise ProblemError(f'{source}: {len(message.poses)} poses exceed '
                                    f'max_waypoints {settings.max_waypoints}')
             positions, quaternions, *times = translate(message)
-            strokes = check_reachable(settings.platform, positions, quaternions)
+            times = times[0] if times else None
+            strokes = check_request(settings, check_reachable(settings.platform, positions,
+                                                              quaternions), None, times,
+                                    time_field)
         except (ProblemError, KinematicsError) as error:
             self._report_rejected(str(error))
             return
         self._submit(_Request(strokes, None, source, cycle=settings.instruction_cycle,
-                              times=times[0] if times else None))
+                              times=times))
 
     def _on_servo_state(self, data):
         """Keep the servo's latest joint positions and velocities, in our joint order."""
@@ -355,11 +358,18 @@ class PlannerNode(Node):
                                    f'configured frame {settings.frame_id!r}')
             positions, quaternions = pose_arrays([message.pose])
             stroke = check_reachable(settings.platform, positions, quaternions)[0]
+            now = self.get_clock().now().nanoseconds
+            stamp = message.header.stamp.sec * NANOSECONDS + message.header.stamp.nanosec
+            offset = (stamp - now) / NANOSECONDS
+            if stamp and abs(offset) > STREAM_STAMP_SLACK:
+                raise ProblemError(
+                    f'pose_stream: header.stamp {stamp / NANOSECONDS:.6f} s is '
+                    f'{abs(offset):.3f} s {"ahead of" if offset > 0 else "behind"} the '
+                    f"node's clock (more than {STREAM_STAMP_SLACK:g} s): stamp poses with the "
+                    'ROS clock of this graph, or leave the stamp 0 to time them on arrival')
         except (ProblemError, KinematicsError) as error:
             self._report_rejected(str(error))
             return
-        now = self.get_clock().now().nanoseconds
-        stamp = message.header.stamp.sec * NANOSECONDS + message.header.stamp.nanosec
         with self._condition:
             stream = self._stream
             if stream is None:
@@ -404,6 +414,7 @@ class PlannerNode(Node):
                                    f'configured frame {settings.frame_id!r}')
             waypoints, duration, times = joint_waypoints_from_message(message,
                                                                       settings.joint_names)
+            waypoints = check_request(settings, waypoints, duration, times)
         except ProblemError as error:
             self._report_rejected(str(error))
             return
@@ -537,7 +548,8 @@ class PlannerNode(Node):
         if problem is None:
             newest = (window.arrivals_ns[-1] - stamp) / NANOSECONDS + settings.stream.delay
             raise ProblemError(f'pose_stream: no pose is due after the takeover (the newest '
-                               f'is due {newest * 1e3:.1f} ms after it); raise stream.horizon')
+                               f'is due {newest * 1e3:.1f} ms after it): its header.stamp is '
+                               f'more than stream.horizon cycles before the takeover')
         budget = (stamp - self.get_clock().now().nanoseconds) / NANOSECONDS - PUBLISH_MARGIN
         options = STREAM_OPTIONS.within(budget)
         result = check_strokes(with_stop(plan_horizon(problem, options), options), settings)

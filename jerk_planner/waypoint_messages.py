@@ -78,11 +78,12 @@ def joint_waypoints_from_message(message, joint_names):
     Positions (m, N) in the order of ``joint_names``, T, and the nominal times.
 
     T is the last point's time_from_start (None when 0). When the points' times increase
-    from the first to the last, they are also the nominal times, shape (m,); otherwise the
-    nominal times are None.
+    from the first to the last, they are also the nominal times, shape (m,); when only the
+    last point has a time (the others 0), the nominal times are None.
 
-    Raises ProblemError for unknown, missing or duplicate joint names and for points whose
-    positions do not have one value per joint.
+    Raises ProblemError for unknown, missing or duplicate joint names, for points whose
+    positions do not have one value per joint, and for times that are negative or follow
+    neither rule, naming the point.
     """
     names = list(message.joint_names)
     if len(set(names)) != len(names):
@@ -102,7 +103,17 @@ def joint_waypoints_from_message(message, joint_names):
                                f'got {len(point.positions)}')
         rows.append(np.asarray(point.positions, dtype=float)[order])
     times = np.array([duration_seconds(p.time_from_start) for p in message.points])
+    waypoints = np.array(rows).reshape(len(rows), len(joint_names))
+    if np.any(times < 0):
+        index = int(np.flatnonzero(times < 0)[0])
+        raise ProblemError(f'points[{index}].time_from_start: {times[index]:g} s is negative')
     duration = float(times[-1]) if times.size else 0.0
-    if times.size < 2 or not np.all(np.diff(times) > 0):
-        times = None
-    return np.array(rows).reshape(len(rows), len(joint_names)), (duration or None), times
+    if times.size < 2 or not np.any(times[:-1]):
+        return waypoints, (duration or None), None
+    later = np.diff(times) > 0
+    if not np.all(later):
+        index = int(np.flatnonzero(~later)[0]) + 1
+        raise ProblemError(f'points[{index}].time_from_start: {times[index]:g} s is not after '
+                           f'point {index - 1} ({times[index - 1]:g} s); give increasing times '
+                           'on every point, or a time on the last point only (T)')
+    return waypoints, duration, times

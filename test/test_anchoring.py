@@ -167,7 +167,8 @@ def test_infeasible_anchored_request_is_stretched_with_extend_time():
 def test_timing_parameter_is_validated():
     with pytest.raises(ProblemError, match="timing: expected one of free, anchored, got 'x'"):
         PlannerSettings.from_parameters({'timing': 'x'})
-    with pytest.raises(ProblemError, match='retiming_tolerance: must be a number >= 0'):
+    with pytest.raises(ProblemError,
+                       match='retiming_tolerance: must be a number from 0 to 10, got -1.0'):
         PlannerSettings.from_parameters({'retiming_tolerance': -1.0})
 
 

@@ -114,6 +114,15 @@ BAD_INPUTS = [
     (_with(boundary={'start_velocity': [1000] * 6}), r'boundary.start_velocity: joint joint_1'),
     (_with(joint_names=['a', 'a', 'b', 'c', 'd', 'e']), r'joint_names: duplicate names'),
     (_with(weights={'time': -1, 'jerk': 1}), r'weights.time: must be finite and >= 0'),
+    (_with(waypoints=[[1, 2, 3, 4, 5, 6], [1, 2, 3, 4, 5, 6], [2, 3, 4, 5, 6, 7]]),
+     r'waypoints: waypoints 0 and 1 are identical'),
+    (_with(execution_time=1.0e9), r'execution_time: 1e\+09 s is beyond max_execution_time 600 s'),
+    (_with(execution_time=None, mode='min_time', limits={
+        'velocity': [100] * 6, 'acceleration': [100] * 6, 'jerk': [1e-20] * 6}),
+     r'min_time: the plan needs T = [\d.e+]+ s, beyond max_execution_time 600 s'),
+    (_with(waypoints=[[0, 0, 0, 0, 0, 0], [1e9, 0, 0, 0, 0, 0]]),
+     r'waypoints: joint_1 travels 1e\+09 in all, which takes at least 1e\+07 s'),
+    (_with(max_execution_time=-1), r'max_execution_time: must be a positive number'),
     ('waypoints: [1, 2\nlimits: {', r'problem.yaml: line \d+, column \d+'),
     ('- just\n- a list\n', r'expected a mapping of keys at the top level'),
 ]
@@ -147,3 +156,55 @@ def test_console_script_has_no_traceback_on_bad_input(tmp_path):
     assert done.stderr.strip() == (
         "jerk-planner plan: error: mode: unknown mode 'quick', expected one of fixed_time, "
         'min_time, time_jerk')
+
+
+def _bad_files(tmp_path):
+    """Files a careless user passes: not UTF-8, YAML nested 5000 deep, no bag, not a bag."""
+    (tmp_path / 'latin1.yaml').write_bytes(b'waypoints: [caf\xe9]\n')
+    (tmp_path / 'deep.yaml').write_text('a: ' + '[' * 5000 + ']' * 5000 + '\n')
+    (tmp_path / 'empty_bag').mkdir()
+    (tmp_path / 'broken.mcap').write_bytes(b'not an mcap file')
+    (tmp_path / 'a_file').write_text('')
+    (tmp_path / 'a_folder').mkdir()
+    return tmp_path
+
+
+GOOD = str(config_path('gasparetto_6dof.yaml'))
+PLATFORM = str(config_path('stewart_platform.yaml'))
+POSES = str(config_path('example_poses.yaml'))
+VERBS_WITH_BAD_INPUT = [
+    (['plan', '{latin1.yaml}'], r'latin1.yaml: not UTF-8 text'),
+    (['plan', '{deep.yaml}'], r'deep.yaml: YAML nested too deeply'),
+    (['plan', GOOD, '--csv', '{a_folder}'], r'a_folder: Is a directory'),
+    (['plan', GOOD, '--plot', '{a_file}/plan.png'], r'a_file: exists and is not a folder'),
+    (['plan', GOOD, GOOD, '--csv', 'x.csv'], r'--csv and --plot take one problem file'),
+    (['plan-poses', '{deep.yaml}', '--platform', PLATFORM], r'deep.yaml: YAML nested'),
+    (['plan-poses', POSES, '--platform', '{latin1.yaml}'], r'latin1.yaml: not UTF-8'),
+    (['plan-poses', POSES, '--platform', GOOD], r'platform'),
+    (['paper', '--out', '{a_file}'], r'a_file: exists and is not a folder'),
+    (['demo', '--out', '{a_file}'], r'a_file/\S+: Not a directory'),
+    (['experiment', '--out', '{a_file}'], r'a_file: exists and is not a folder'),
+    (['replay', '{empty_bag}', '--params-file', PLATFORM], r'no .mcap file in the bag'),
+    (['replay', '{broken.mcap}', '--params-file', '{deep.yaml}'], r'deep.yaml: YAML nested'),
+    (['analyze', '{broken.mcap}'], r'broken.mcap: not a readable MCAP file'),
+    (['analyze', '{empty_bag}', '--platform', '{latin1.yaml}'], r'latin1.yaml: not UTF-8'),
+    (['recover', '{broken.mcap}'], r'broken.mcap: not a readable MCAP file'),
+    (['recover', '{empty_bag}'], r'no .mcap file in the bag'),
+]
+
+
+@pytest.mark.parametrize('argv, message', VERBS_WITH_BAD_INPUT,
+                         ids=[' '.join(a[:2]) for a, _ in VERBS_WITH_BAD_INPUT])
+def test_every_verb_turns_bad_input_into_one_line(tmp_path, capsys, monkeypatch, argv, message):
+    folder = _bad_files(tmp_path)
+    monkeypatch.chdir(folder)
+    names = {f'{{{p.name}}}': str(p) for p in folder.iterdir()}
+    argv = [next((arg.replace(k, v) for k, v in names.items() if k in arg), arg)
+            for arg in argv]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and 'Traceback' not in err, err
+    assert err.startswith(f'jerk-planner {argv[0]}: error: ')
+    assert re.search(message, err), err
+    assert sorted(p.name for p in folder.iterdir()) == sorted(
+        ['latin1.yaml', 'deep.yaml', 'empty_bag', 'broken.mcap', 'a_file', 'a_folder'])

@@ -131,7 +131,7 @@ def test_parameters_file_override_and_rejection(nodes):
         type=ParameterType.PARAMETER_DOUBLE_ARRAY, double_array_value=[0.1] * 5 + [-1.0]))
     result = _call(nodes, setter, SetParameters.Request(parameters=[bad])).results[0]
     assert not result.successful
-    assert result.reason == 'limits.velocity[5]: must be a positive number, got -1.0'
+    assert result.reason == 'limits.velocity[5]: must be a number from 0.0001 to 100, got -1.0'
     mode = Parameter(name='mode', value=ParameterValue(type=ParameterType.PARAMETER_STRING,
                                                        string_value='fastest'))
     result = _call(nodes, setter, SetParameters.Request(parameters=[mode])).results[0]
@@ -346,6 +346,84 @@ def test_bad_request_is_rejected_and_the_last_plan_stays(nodes):
     nodes.client.wait(lambda: late, WAIT, 'the latched plan for a late subscriber')
     assert len(late) == 1 and late[0].header.stamp == last.header.stamp
     assert len(nodes.client.plans) == plans
+
+
+def _stream_pose(geometry, stamp_ns):
+    from geometry_msgs.msg import PoseStamped
+    message = PoseStamped()
+    message.header.frame_id = 'base_link'
+    message.header.stamp.sec, message.header.stamp.nanosec = divmod(stamp_ns, 10**9)
+    message.pose = pose_request(geometry.home_position[None, :],
+                                np.array([[0, 0, 0, 1.0]])).poses[0]
+    return message
+
+
+def test_absurd_times_sizes_and_stamps_are_refused_before_planning(nodes):
+    """Each is refused naming the field, before it is acknowledged; nothing is planned."""
+    from geometry_msgs.msg import PoseArray, PoseStamped
+    from jerk_planner.demo import path_request, timed_joint_request
+    client = nodes.client
+    geometry = load_platform(PARAMS)
+    names = [f'leg_{i}' for i in range(1, 7)]
+    held = np.array(client.plans[-1].points[-1].positions)
+    targets = held + np.array([[0.004] * 6, [0.01] * 6, [0.006] * 6])
+    far = targets.copy()
+    far[1, 0] = 1e9
+    data = read_yaml(config_path('example_poses.yaml'))
+    positions, quaternions = poses_from_mapping(data)
+    stream = client.node.create_publisher(PoseStamped, '/jerk_planner/pose_stream', 50)
+    client.wait(lambda: stream.get_subscription_count() > 0, WAIT, 'the planner')
+    now = client.node.get_clock().now().nanoseconds
+    bad = [
+        (client.joints, joint_request(names, targets, 1e9),
+         'time_from_start: the last waypoint is due at 1e+09 s, beyond max_execution_time 60 s'),
+        (client.joints, joint_request(names, far, 2.0),
+         'waypoints[1]: leg_1 stroke 1e+09 m is beyond stroke_max 0.1 m'),
+        (client.path, path_request(positions, quaternions,
+                                   1e8 * np.arange(1, len(positions) + 1)),
+         'poses[-1].header.stamp: the last waypoint is due at'),
+        (client.joints, timed_joint_request(names, targets, [0.5, 0.3, 1.0]),
+         'points[1].time_from_start: 0.3 s is not after point 0 (0.5 s)'),
+        (client.joints, timed_joint_request(names, targets, [0.5, 0.5, 1.0]),
+         'points[1].time_from_start: 0.5 s is not after point 0 (0.5 s)'),
+        (client.joints, timed_joint_request(names, targets, [-3.0, -2.0, -1.0]),
+         'points[0].time_from_start: -3 s is negative'),
+        (client.poses, PoseArray(), 'waypoints: the request has no waypoints'),
+        (stream, _stream_pose(geometry, now + 10**17), 's ahead of the node'),
+        (stream, _stream_pose(geometry, now - 10 * 10**9), 's behind the node'),
+    ]
+    plans, acknowledged = len(client.plans), client.acknowledgements
+    for publisher, message, reason in bad:
+        answers = len(client.planner_messages)
+        publisher.publish(message)
+        client.wait(lambda: any(reason in m for m in client.planner_messages[answers:]), WAIT,
+                    f'the rejection {reason!r}')
+        assert client.planner_messages[-1].startswith('request rejected: ')
+    assert client.acknowledgements == acknowledged and len(client.plans) == plans
+    client.node.destroy_publisher(stream)
+    assert nodes.planner.poll() is None
+
+
+def test_parameters_out_of_their_physical_range_are_refused(nodes):
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+    setter = _parameter_client(nodes, SetParameters, 'set_parameters')
+    double = ParameterType.PARAMETER_DOUBLE
+    cases = [
+        (Parameter(name='frame_id', value=ParameterValue(
+            type=ParameterType.PARAMETER_STRING, string_value='')), 'frame_id: must name a frame'),
+        (Parameter(name='limits.acceleration', value=ParameterValue(
+            type=ParameterType.PARAMETER_DOUBLE_ARRAY, double_array_value=[1e-300] * 6)),
+         'limits.acceleration[0]: must be a number from 0.001 to 10000, got 1e-300'),
+        (Parameter(name='execution_time', value=ParameterValue(type=double, double_value=100.0)),
+         'execution_time: 100 s is beyond max_execution_time 60 s'),
+        (Parameter(name='max_execution_time', value=ParameterValue(type=double,
+                                                                   double_value=1e6)),
+         'max_execution_time'),
+    ]
+    for parameter, reason in cases:
+        result = _call(nodes, setter, SetParameters.Request(parameters=[parameter])).results[0]
+        assert not result.successful and reason in result.reason, result.reason
 
 
 def test_replan_service_answers_and_republishes(nodes):

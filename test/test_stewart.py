@@ -122,10 +122,10 @@ def test_unreachable_pose_names_waypoint_leg_and_limit(geometry):
     positions = np.array([geometry.home_position, geometry.home_position + [0, 0, 0.15]])
     quaternions = np.tile([0, 0, 0, 1.0], (2, 1))
     with pytest.raises(KinematicsError,
-                       match=r'waypoint 1: leg 1 stroke 0.1\d+ m is beyond stroke_max 0.1 m'):
+                       match=r'poses\[1\]: leg_1 stroke 0.1\d+ m is beyond stroke_max 0.1 m'):
         check_reachable(geometry, positions, quaternions)
     low = np.array([geometry.home_position - [0, 0, 0.2]])
-    with pytest.raises(KinematicsError, match=r'waypoint 0: leg 1 .* beyond stroke_min -0.1 m'):
+    with pytest.raises(KinematicsError, match=r'poses\[0\]: leg_1 .* beyond stroke_min -0.1 m'):
         check_reachable(geometry, low, quaternions[:1])
 
 
@@ -134,7 +134,7 @@ def test_near_singular_pose_is_rejected(geometry):
     wide = dataclasses.replace(geometry, stroke_min=-0.5, stroke_max=0.5)
     flat = np.array([[0.0, 0.0, 1e-6]])
     assert condition_numbers(wide, flat, [0, 0, 0, 1])[0] > 1e4
-    with pytest.raises(KinematicsError, match=r'waypoint 0: near-singular pose, inverse '
+    with pytest.raises(KinematicsError, match=r'poses\[0\]: near-singular pose, inverse '
                                               r'Jacobian condition number .* exceeds'):
         check_reachable(wide, flat, [[0, 0, 0, 1]])
 
@@ -176,7 +176,7 @@ def test_cartesian_plan_meets_limits_and_passes_through_poses(geometry):
 
 def test_pose_problem_rejects_unreachable_poses(geometry):
     positions = np.array([geometry.home_position, geometry.home_position + [0.3, 0, 0]])
-    with pytest.raises(KinematicsError, match=r'waypoint 1: leg \d'):
+    with pytest.raises(KinematicsError, match=r'poses\[1\]: leg_\d'):
         pose_problem(geometry, positions, np.tile([0, 0, 0, 1.0], (2, 1)),
                      {'limits': {'velocity': [1] * 6, 'acceleration': [1] * 6,
                                  'jerk': [1] * 6}, 'execution_time': 2.0})

@@ -118,12 +118,12 @@ def test_a_command_that_fell_behind_catches_up_in_milliseconds_under_a_deadline(
     steps = caught_up.execution_time / 1e-3
     assert abs(steps - round(steps)) < 1e-9
     assert caught_up.execution_time >= problem.anchoring.nominal_times[-1] - 1e-12
-    # Under a deadline (the node's) it is the answer; offline the optimising fallbacks run.
+    # Under a deadline (the node's) it is the answer; offline the optimising fallbacks run,
+    # and the catch-up is kept where they reach the newest point later.
     timed = plan_horizon(problem, STREAM_OPTIONS.within(60.0))
     assert timed.feasible and timed.message.startswith('caught up')
     offline = plan_horizon(problem, STREAM_OPTIONS)
-    assert offline.feasible and not offline.message.startswith('caught up')
-    assert offline.execution_time <= timed.execution_time + 1e-9
+    assert offline.feasible and offline.execution_time <= timed.execution_time + 1e-9
 
 
 def test_the_catch_up_is_the_answer_where_the_optimising_fallbacks_fail(monkeypatch):

@@ -45,7 +45,7 @@ import numpy as np
 from . import dense_sqp, full_space
 from .constraints import exact_peaks, limit_ratio_jacobian, limit_ratios, Peaks
 from .objective import jerk_integral, jerk_integral_gradient
-from .problem import LIMIT_NAMES, Mode, Problem
+from .problem import LIMIT_NAMES, Mode, Problem, ProblemError
 from .sampling import sample, sampled_peaks, Samples, within_limits
 from .spline import KnotSpline
 from .sqp import IntervalModel, minimize_sqp, SolverOptions, SqpResult
@@ -851,8 +851,13 @@ def _finish(problem, spline, status, iterations, started, message, detail='',
     Verify ``spline`` on its servo-period samples and return the plan.
 
     A feasible plan whose solver did not converge says so in its message (``detail``: how
-    the solver ended), so that it is never taken for the optimum.
+    the solver ended), so that it is never taken for the optimum. A spline longer than
+    ``problem.max_execution_time`` is not sampled: ProblemError says how long it is.
     """
+    duration = float(spline.intervals.sum())
+    if duration > problem.max_execution_time:
+        raise ProblemError(f'{problem.mode.value}: the plan needs T = {duration:.6g} s, beyond '
+                           f'max_execution_time {problem.max_execution_time:g} s ({message})')
     if status is PlanStatus.OK and detail:
         message += f'; not the optimum: {detail}'
     samples = sample(spline, problem.servo_period)
@@ -960,9 +965,11 @@ def plan(problem: Problem, initial_intervals=None,
     Returns
     -------
     Plan
-        With status ``OK``, ``INFEASIBLE`` or ``NOT_CONVERGED``; never raises for a
-        well-formed problem. Past the options' deadline, the best iterate so far, verified;
-        if it is not feasible, the message says that the deadline stopped the solver.
+        With status ``OK``, ``INFEASIBLE`` or ``NOT_CONVERGED``. Raises ProblemError only
+        when the plan found is longer than ``problem.max_execution_time`` (a minimum time
+        under tiny limits), whose samples are not made. Past the options' deadline, the
+        best iterate so far, verified; if it is not feasible, the message says that the
+        deadline stopped the solver.
 
     """
     result = _plan(problem, initial_intervals, options)

@@ -57,6 +57,33 @@ DEFAULTS = {
     'stream.horizon': 8,
     'stream.lead_time': 0.05,
     'solver_time_budget': 0.0,
+    'max_execution_time': 60.0,
+}
+
+#: The range of every number (inclusive, SI; for a list, of each entry), checked on start-up
+#: and on every change and shown by ``ros2 param describe``. The limits span what real
+#: actuators have, linear (m) or rotary (rad), so that a typo of a few orders of magnitude
+#: is refused instead of planned.
+RANGES = {
+    'servo_period': (1e-4, 0.1),
+    'execution_time': (1e-3, 3600.0),
+    'max_execution_time': (0.01, 3600.0),
+    'weights.time': (1e-9, 1e9),
+    'weights.jerk': (1e-9, 1e9),
+    'limits.velocity': (1e-4, 100.0),
+    'limits.acceleration': (1e-3, 1e4),
+    'limits.jerk': (1e-2, 1e6),
+    'min_interval': (1e-5, 10.0),
+    'part_size': (0, 1000),
+    'max_waypoints': (2, 100_000),
+    'replan_lead_time': (1e-3, 10.0),
+    'instruction_cycle': (0.0, 10.0),
+    'retiming_tolerance': (0.0, 10.0),
+    'retiming_weight': (0.0, 1e9),
+    'retiming_free_ends': (0.0, 10.0),
+    'stream.horizon': (2, 1000),
+    'stream.lead_time': (1e-3, 10.0),
+    'solver_time_budget': (0.0, 3600.0),
 }
 
 DESCRIPTIONS = {
@@ -95,23 +122,24 @@ DESCRIPTIONS = {
                         '(at most stream.horizon - 1 instruction cycles)',
     'solver_time_budget': 'wall time one request may spend solving, s (0: no limit); past '
                           'it the best iterate is verified and published only if feasible',
+    'max_execution_time': 'longest T a request may ask for or be planned at, s; bounds a '
+                          'plan to max_execution_time / servo_period + 1 points',
 }
 
 READ_ONLY = ('joint_names', 'servo_period', 'state_topic', 'servo_trajectory_topic')
 
 
-def _positive(name, value):
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
-            math.isfinite(value) and value > 0):
-        raise ProblemError(f'{name}: must be a positive number, got {value!r}')
-    return float(value)
-
-
-def _non_negative(name, value):
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
-            math.isfinite(value) and value >= 0):
-        raise ProblemError(f'{name}: must be a number >= 0, got {value!r}')
-    return float(value)
+def _number(name, value, index=None):
+    """Check a number against :data:`RANGES`; an integer where the range is of integers."""
+    low, high = RANGES[name]
+    label = name if index is None else f'{name}[{index}]'
+    integral = isinstance(low, int)
+    kinds = (int,) if integral else (int, float)
+    if isinstance(value, bool) or not isinstance(value, kinds) or not (
+            math.isfinite(value) and low <= value <= high):
+        kind = 'an integer' if integral else 'a number'
+        raise ProblemError(f'{label}: must be {kind} from {low:g} to {high:g}, got {value!r}')
+    return value if integral else float(value)
 
 
 @dataclass(frozen=True)
@@ -138,6 +166,7 @@ class PlannerSettings:
     retiming_free_ends: float = 0.0
     stream: StreamSettings | None = None
     solver_time_budget: float = 0.0
+    max_execution_time: float = 60.0
 
     @classmethod
     def from_parameters(cls, parameters: dict) -> 'PlannerSettings':
@@ -150,31 +179,32 @@ class PlannerSettings:
         if len(set(names)) != len(names):
             raise ProblemError(f'joint_names: duplicate names in {list(names)}')
         count = len(names)
+        frame_id = values['frame_id']
+        if not isinstance(frame_id, str) or not frame_id.strip():
+            raise ProblemError(f'frame_id: must name a frame (poses and plans are in it), got '
+                               f'{frame_id!r}')
         limits = {}
         for kind in ('velocity', 'acceleration', 'jerk'):
             array = list(values[f'limits.{kind}'])
             if len(array) != count:
                 raise ProblemError(f'limits.{kind}: expected {count} values (one per joint), '
                                    f'got {len(array)}')
-            limits[kind] = [_positive(f'limits.{kind}[{i}]', v) for i, v in enumerate(array)]
+            limits[kind] = [_number(f'limits.{kind}', v, i) for i, v in enumerate(array)]
         if values['timing'] not in TIMINGS:
             raise ProblemError(f'timing: expected one of {", ".join(TIMINGS)}, '
                                f'got {values["timing"]!r}')
         if values['on_infeasible'] not in ON_INFEASIBLE:
             raise ProblemError(f'on_infeasible: expected one of {", ".join(ON_INFEASIBLE)}, '
                                f'got {values["on_infeasible"]!r}')
-        for name in ('part_size', 'max_waypoints'):
-            if isinstance(values[name], bool) or not isinstance(values[name], int) or (
-                    values[name] < (0 if name == 'part_size' else 2)):
-                raise ProblemError(f'{name}: expected an integer >= '
-                                   f'{0 if name == "part_size" else 2}, got {values[name]!r}')
-        servo_period = _positive('servo_period', values['servo_period'])
-        min_interval = _positive('min_interval', values['min_interval'])
-        execution_time = _positive('execution_time', values['execution_time'])
-        if execution_time < 3 * min_interval:
-            raise ProblemError(f'execution_time: {execution_time:g} s is shorter than the '
-                               f'three intervals of min_interval {min_interval:g} s that '
-                               f'the smallest plan needs')
+        numbers = {name: _number(name, values[name]) for name in RANGES
+                   if not name.startswith('limits.')}
+        if numbers['execution_time'] < 3 * numbers['min_interval']:
+            raise ProblemError(f'execution_time: {numbers["execution_time"]:g} s is shorter '
+                               f'than the three intervals of min_interval '
+                               f'{numbers["min_interval"]:g} s that the smallest plan needs')
+        if numbers['execution_time'] > numbers['max_execution_time']:
+            raise ProblemError(f'execution_time: {numbers["execution_time"]:g} s is beyond '
+                               f'max_execution_time {numbers["max_execution_time"]:g} s')
         platform = None
         if any(key.startswith('platform.') for key in parameters):
             platform = platform_from_parameters(
@@ -182,29 +212,23 @@ class PlannerSettings:
             if count != LEG_COUNT:
                 raise ProblemError(f'joint_names: a Stewart platform has {LEG_COUNT} legs, '
                                    f'got {count} names')
-        if isinstance(values['stream.horizon'], bool) or not isinstance(
-                values['stream.horizon'], int) or values['stream.horizon'] < 2:
-            raise ProblemError(f'stream.horizon: expected an integer >= 2, got '
-                               f'{values["stream.horizon"]!r}')
-        cycle = _non_negative('instruction_cycle', values['instruction_cycle'])
-        lead = _positive('stream.lead_time', values['stream.lead_time'])
         stream = None
+        cycle, horizon = numbers['instruction_cycle'], numbers['stream.horizon']
         if cycle:
-            try:
-                stream = StreamSettings(cycle, values['stream.horizon'], lead,
-                                        _non_negative('retiming_tolerance',
-                                                      values['retiming_tolerance']))
-            except ValueError as error:
-                raise ProblemError(f'stream.{error}') from None
-        weights = Weights(_positive('weights.time', values['weights.time']),
-                          _positive('weights.jerk', values['weights.jerk']))
-        return cls(names, str(values['frame_id']), servo_period, Mode.parse(values['mode']),
-                   execution_time, weights, Limits(**limits), min_interval,
-                   values['on_infeasible'], values['part_size'], values['max_waypoints'],
-                   _positive('replan_lead_time', values['replan_lead_time']),
-                   _non_negative('instruction_cycle', values['instruction_cycle']), platform,
-                   values['timing'],
-                   _non_negative('retiming_tolerance', values['retiming_tolerance']),
-                   _non_negative('retiming_weight', values['retiming_weight']),
-                   _non_negative('retiming_free_ends', values['retiming_free_ends']),
-                   stream, _non_negative('solver_time_budget', values['solver_time_budget']))
+            room = (horizon - 1) * cycle
+            if numbers['stream.lead_time'] > room + 1e-12:
+                raise ProblemError(f'stream.lead_time: {numbers["stream.lead_time"]:g} s is '
+                                   f'more than stream.horizon - 1 = {horizon - 1} instruction '
+                                   f'cycles ({room:g} s): the newest pose would be due before '
+                                   f'its plan takes over')
+            stream = StreamSettings(cycle, horizon, numbers['stream.lead_time'],
+                                    numbers['retiming_tolerance'])
+        return cls(names, frame_id, numbers['servo_period'], Mode.parse(values['mode']),
+                   numbers['execution_time'],
+                   Weights(numbers['weights.time'], numbers['weights.jerk']),
+                   Limits(**limits), numbers['min_interval'], values['on_infeasible'],
+                   numbers['part_size'], numbers['max_waypoints'], numbers['replan_lead_time'],
+                   numbers['instruction_cycle'], platform, values['timing'],
+                   numbers['retiming_tolerance'], numbers['retiming_weight'],
+                   numbers['retiming_free_ends'], stream, numbers['solver_time_budget'],
+                   numbers['max_execution_time'])

@@ -31,6 +31,11 @@ class ProblemError(ValueError):
     """A planning input is invalid; the message names the field and the reason."""
 
 
+#: Longest T a problem may have by default, s: its plan has T / servo_period + 1 samples
+#: (600 001 at 1 ms, 115 MB of positions to jerks for 6 joints), so this bounds memory.
+MAX_EXECUTION_TIME = 600.0
+
+
 class Mode(str, enum.Enum):
     """What the optimiser minimises (paper Eq. 13-14 and its time-jerk variant)."""
 
@@ -64,6 +69,43 @@ def _float_array(name, value, shape=None):
 
 def _array_repr(array):
     return repr(np.asarray(array).tolist())
+
+
+def check_waypoints(waypoints, max_waypoints: int | None = None) -> np.ndarray:
+    """
+    Validate joint-space waypoints of shape (m, N); raise ProblemError naming the index.
+
+    The one check of a request's via points, for the node and the problem files alike:
+    finite, at most ``max_waypoints`` (when given), no two consecutive ones identical.
+    """
+    waypoints = np.asarray(waypoints, dtype=float)
+    if waypoints.ndim != 2:
+        raise ProblemError(f'waypoints: expected a (m, N) array, got shape {waypoints.shape}')
+    if waypoints.shape[0] < 1:
+        raise ProblemError('waypoints: the request has no waypoints')
+    if max_waypoints is not None and waypoints.shape[0] > max_waypoints:
+        raise ProblemError(f'waypoints: {waypoints.shape[0]} waypoints exceed max_waypoints '
+                           f'{max_waypoints}')
+    bad = np.argwhere(~np.isfinite(waypoints))
+    if bad.size:
+        raise ProblemError(f'waypoints: non-finite value at waypoint {bad[0][0]}, '
+                           f'joint {bad[0][1]}')
+    same = np.flatnonzero(np.all(np.diff(waypoints, axis=0) == 0, axis=1))
+    if same.size:
+        raise ProblemError(f'waypoints: waypoints {same[0]} and {same[0] + 1} are identical')
+    return waypoints
+
+
+def check_travel_time(waypoints, velocity_limits, joint_names, max_execution_time):
+    """Refuse via points whose travel at the velocity limits alone exceeds the longest T."""
+    travel = np.abs(np.diff(waypoints, axis=0)).sum(axis=0)
+    shortest = travel / velocity_limits
+    j = int(np.argmax(shortest))
+    if shortest[j] > max_execution_time:
+        raise ProblemError(
+            f'waypoints: {joint_names[j]} travels {travel[j]:.6g} in all, which takes at least '
+            f'{shortest[j]:.6g} s at its velocity limit {velocity_limits[j]:g}, beyond '
+            f'max_execution_time {max_execution_time:g} s')
 
 
 @dataclass(frozen=True, repr=False)
@@ -253,6 +295,10 @@ class Problem:
     anchoring : Anchoring or None
         Nominal via-point times and the retiming tolerance (``fixed_time`` only; T is then
         the last nominal time).
+    max_execution_time : float
+        Longest T in s that may be asked for or planned; it bounds the plan's samples to
+        ``max_execution_time / servo_period + 1``. A path whose travel at the velocity
+        limits alone takes longer is refused before solving.
 
     """
 
@@ -266,6 +312,7 @@ class Problem:
     servo_period: float = 0.001
     joint_names: tuple = ()
     anchoring: Anchoring | None = None
+    max_execution_time: float = MAX_EXECUTION_TIME
 
     def __post_init__(self):
         waypoints = _float_array('waypoints', self.waypoints)
@@ -297,12 +344,13 @@ class Problem:
                 f'got {boundary.start_velocity.size}')
         object.__setattr__(self, 'boundary', boundary)
         self._check_boundary_within_limits()
-        for name in ('min_interval', 'servo_period'):
+        for name in ('min_interval', 'servo_period', 'max_execution_time'):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0):
                 raise ProblemError(f'{name}: must be a positive number of seconds, got {value!r}')
         self._check_anchoring()
         self._check_execution_time()
+        self._check_travel_time()
 
     def _check_anchoring(self):
         anchoring = self.anchoring
@@ -351,11 +399,20 @@ class Problem:
             return
         if not (isinstance(T, (int, float)) and np.isfinite(T) and T > 0):
             raise ProblemError(f'execution_time: must be a positive number of seconds, got {T!r}')
+        if T > self.max_execution_time:
+            raise ProblemError(
+                f'execution_time: {T:g} s is beyond max_execution_time '
+                f'{self.max_execution_time:g} s (a plan has one sample every servo_period '
+                f'{self.servo_period:g} s)')
         shortest = self.interval_count * self.min_interval
         if T < shortest:
             raise ProblemError(
                 f'execution_time: {T:g} s is shorter than {self.interval_count} intervals of '
                 f'min_interval {self.min_interval:g} s ({shortest:g} s)')
+
+    def _check_travel_time(self):
+        check_travel_time(self.waypoints, self.limits.velocity, self.joint_names,
+                          self.max_execution_time)
 
     @property
     def joint_count(self) -> int:
@@ -375,4 +432,5 @@ class Problem:
                 f'mode={self.mode.value!r}, execution_time={self.execution_time!r}, '
                 f'boundary={self.boundary!r}, weights={self.weights!r}, '
                 f'min_interval={self.min_interval!r}, servo_period={self.servo_period!r}, '
-                f'joint_names={self.joint_names!r}, anchoring={self.anchoring!r})')
+                f'joint_names={self.joint_names!r}, anchoring={self.anchoring!r}, '
+                f'max_execution_time={self.max_execution_time!r})')

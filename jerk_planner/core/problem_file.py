@@ -24,10 +24,10 @@ from pathlib import Path
 
 import yaml
 
-from .problem import Boundary, Limits, Mode, Problem, ProblemError, Weights
+from .problem import Boundary, check_waypoints, Limits, Mode, Problem, ProblemError, Weights
 
 PROBLEM_KEYS = {'joint_names', 'waypoints', 'limits', 'execution_time', 'mode', 'weights',
-                'boundary', 'min_interval', 'servo_period'}
+                'boundary', 'min_interval', 'servo_period', 'max_execution_time'}
 _BOUNDARY_KEYS = ('start_velocity', 'start_acceleration', 'end_velocity', 'end_acceleration')
 
 
@@ -35,11 +35,16 @@ def read_yaml(path) -> dict:
     """Load a YAML mapping with the safe loader; errors name the file and line."""
     path = Path(path)
     try:
-        text = path.read_text()
+        text = path.read_text(encoding='utf-8')
     except OSError as error:
         raise ProblemError(f'{path}: cannot read ({error.strerror})') from None
+    except UnicodeDecodeError as error:
+        raise ProblemError(f'{path}: not UTF-8 text (byte {error.start}: '
+                           f'{error.reason})') from None
     try:
         data = yaml.safe_load(text)
+    except RecursionError:
+        raise ProblemError(f'{path}: YAML nested too deeply') from None
     except yaml.YAMLError as error:
         mark = getattr(error, 'problem_mark', None)
         where = f' line {mark.line + 1}, column {mark.column + 1}' if mark else ''
@@ -100,17 +105,19 @@ def problem_from_mapping(data: dict, waypoints=None, joint_count=None) -> Proble
     execution_time = data.get('execution_time')
     if execution_time is not None:
         execution_time = _number('execution_time', execution_time)
-    optional = {key: _number(key, data[key]) for key in ('min_interval', 'servo_period')
-                if key in data}
+    optional = {key: _number(key, data[key])
+                for key in ('min_interval', 'servo_period', 'max_execution_time') if key in data}
     names = data.get('joint_names', ())
     if not isinstance(names, (list, tuple)) or not all(isinstance(n, str) for n in names):
         raise ProblemError('joint_names: expected a list of strings')
     mode = data.get('mode', 'fixed_time')
     if not isinstance(mode, str):
         raise ProblemError(f'mode: expected a string, got {mode!r}')
-    return Problem(waypoints=waypoints, limits=limits, mode=Mode.parse(mode),
-                   execution_time=execution_time, boundary=boundary, weights=weights,
-                   joint_names=tuple(names), **optional)
+    problem = Problem(waypoints=waypoints, limits=limits, mode=Mode.parse(mode),
+                      execution_time=execution_time, boundary=boundary, weights=weights,
+                      joint_names=tuple(names), **optional)
+    check_waypoints(problem.waypoints)
+    return problem
 
 
 def load_problem(path) -> Problem:

@@ -30,8 +30,10 @@ import numpy as np
 
 from .parts import plan_in_parts
 from .planner import Plan, plan, PlanStatus, proportional_intervals, scaled_feasible_time
-from .problem import Anchoring, Boundary, Mode, Problem, ProblemError
+from .problem import (Anchoring, Boundary, check_travel_time, check_waypoints, Mode, Problem,
+                      ProblemError)
 from .sqp import SolverOptions
+from .stewart import outside_stroke_range
 
 
 @dataclass(frozen=True)
@@ -54,21 +56,33 @@ class MotionState:
         return cls(poly(offset), poly(offset, 1), poly(offset, 2))
 
 
-def check_waypoints(waypoints, max_waypoints: int) -> np.ndarray:
-    """Validate joint-space waypoints of shape (m, N); raise ProblemError naming the index."""
-    waypoints = np.asarray(waypoints, dtype=float)
-    if waypoints.ndim != 2 or waypoints.shape[0] < 1:
-        raise ProblemError(f'waypoints: expected a (m, N) array, got shape {waypoints.shape}')
-    if waypoints.shape[0] > max_waypoints:
-        raise ProblemError(f'waypoints: {waypoints.shape[0]} waypoints exceed max_waypoints '
-                           f'{max_waypoints}')
-    bad = np.argwhere(~np.isfinite(waypoints))
-    if bad.size:
-        raise ProblemError(f'waypoints: non-finite value at waypoint {bad[0][0]}, '
-                           f'joint {bad[0][1]}')
-    same = np.flatnonzero(np.all(np.diff(waypoints, axis=0) == 0, axis=1))
-    if same.size:
-        raise ProblemError(f'waypoints: waypoints {same[0]} and {same[0] + 1} are identical')
+def check_request(settings, waypoints, duration=None, times=None,
+                  time_field='time_from_start') -> np.ndarray:
+    """
+    Check a request before it is acknowledged and planned; return its waypoints.
+
+    Raises ProblemError naming the field: waypoints that are not finite, too many,
+    repeated, beyond a platform's stroke range, or too far apart to travel within
+    ``settings.max_execution_time``; a T (``duration``, or the last of ``times``) beyond
+    it, named ``time_field`` (where the request's times came from).
+    """
+    waypoints = check_waypoints(waypoints, settings.max_waypoints)
+    if waypoints.shape[1] != len(settings.joint_names):
+        raise ProblemError(f'waypoints: expected {len(settings.joint_names)} values per '
+                           f'waypoint (joint_names), got {waypoints.shape[1]}')
+    geometry = settings.platform
+    if geometry is not None:
+        outside = outside_stroke_range(geometry, waypoints)
+        if outside is not None:
+            index, leg, name, bound = outside
+            raise ProblemError(f'waypoints[{index}]: {settings.joint_names[leg]} stroke '
+                               f'{waypoints[index, leg]:.6g} m is beyond {name} {bound:g} m')
+    longest = settings.max_execution_time
+    last = max(duration or 0.0, 0.0 if times is None else float(times[-1]))
+    if last > longest:
+        raise ProblemError(f'{time_field}: the last waypoint is due at {last:g} s, beyond '
+                           f'max_execution_time {longest:g} s')
+    check_travel_time(waypoints, settings.limits.velocity, settings.joint_names, longest)
     return waypoints
 
 
@@ -149,7 +163,7 @@ def plan_request(settings, waypoints, requested_time=None, start: MotionState = 
     """
     if settings.solver_time_budget:
         options = options.within(settings.solver_time_budget)
-    waypoints = check_waypoints(waypoints, settings.max_waypoints)
+    waypoints = check_request(settings, waypoints, requested_time, times)
     zeros = np.zeros(waypoints.shape[1])
     boundary = Boundary(zeros, zeros, zeros, zeros)
     prepended = False
@@ -166,7 +180,7 @@ def plan_request(settings, waypoints, requested_time=None, start: MotionState = 
         raise ProblemError('waypoints: need at least 2 via points (or 1 after the current '
                            'position)')
     if prepended and times is not None and times[0] <= 0 and settings.timing != 'anchored':
-        times = None
+        requested_time, times = float(times[-1]), None
     if not prepended and times is not None and times[0] > 0:
         waypoints = np.vstack([waypoints[:1], waypoints])
         prepended = True
@@ -195,7 +209,8 @@ def plan_request(settings, waypoints, requested_time=None, start: MotionState = 
                       execution_time=duration if settings.mode is Mode.FIXED_TIME else None,
                       boundary=boundary, weights=settings.weights,
                       min_interval=settings.min_interval, servo_period=settings.servo_period,
-                      joint_names=settings.joint_names, anchoring=anchoring)
+                      joint_names=settings.joint_names, anchoring=anchoring,
+                      max_execution_time=settings.max_execution_time)
     if (settings.on_infeasible == 'extend_time' and settings.timing != 'anchored'
             and problem.mode is Mode.FIXED_TIME):
         result = _plan_or_extend(problem, settings, options, times)
@@ -296,11 +311,10 @@ def check_strokes(result: Plan, settings) -> Plan:
     if not result.feasible or geometry is None:
         return result
     positions = result.samples.positions
-    for bound, name, bad in ((geometry.stroke_max, 'stroke_max', positions > geometry.stroke_max),
-                             (geometry.stroke_min, 'stroke_min', positions < geometry.stroke_min)):
-        if np.any(bad):
-            index, leg = np.argwhere(bad)[0]
-            return replace(result, status=PlanStatus.INFEASIBLE,
-                           message=f'sample {index}: {settings.joint_names[leg]} stroke '
-                                   f'{positions[index, leg]:.6g} m is beyond {name} {bound:g} m')
-    return result
+    outside = outside_stroke_range(geometry, positions)
+    if outside is None:
+        return result
+    index, leg, name, bound = outside
+    return replace(result, status=PlanStatus.INFEASIBLE,
+                   message=f'sample {index}: {settings.joint_names[leg]} stroke '
+                           f'{positions[index, leg]:.6g} m is beyond {name} {bound:g} m')

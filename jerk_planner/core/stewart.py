@@ -179,6 +179,23 @@ def condition_numbers(geometry: StewartGeometry, positions, quaternions) -> np.n
     return np.linalg.cond(jacobian)
 
 
+def outside_stroke_range(geometry: StewartGeometry, stroke):
+    """
+    Find the first stroke beyond the range, or None if every one is within it.
+
+    Returns (row, leg index, ``'stroke_max'`` or ``'stroke_min'``, that bound in m) for
+    ``stroke`` of shape (k, 6), row by row.
+    """
+    stroke = np.asarray(stroke)
+    bad = (stroke > geometry.stroke_max) | (stroke < geometry.stroke_min)
+    if not np.any(bad):
+        return None
+    index, leg = (int(i) for i in np.argwhere(bad)[0])
+    above = stroke[index, leg] > geometry.stroke_max
+    return (index, leg, 'stroke_max' if above else 'stroke_min',
+            geometry.stroke_max if above else geometry.stroke_min)
+
+
 def check_reachable(geometry: StewartGeometry, positions, quaternions) -> np.ndarray:
     """
     Return the strokes of k poses, or raise if one leaves the stroke range or is singular.
@@ -186,22 +203,20 @@ def check_reachable(geometry: StewartGeometry, positions, quaternions) -> np.nda
     Raises
     ------
     KinematicsError
-        Naming the first bad waypoint index, the leg and the limit it breaks.
+        Naming the first bad pose (``poses[i]``), the leg and the limit it breaks.
 
     """
     stroke = strokes(geometry, positions, quaternions)
-    for bound, name, bad in ((geometry.stroke_max, 'stroke_max', stroke > geometry.stroke_max),
-                             (geometry.stroke_min, 'stroke_min', stroke < geometry.stroke_min)):
-        if np.any(bad):
-            index, leg = np.argwhere(bad)[0]
-            raise KinematicsError(
-                f'waypoint {index}: leg {leg + 1} stroke {stroke[index, leg]:.6g} m is beyond '
-                f'{name} {bound:.6g} m')
+    outside = outside_stroke_range(geometry, stroke)
+    if outside is not None:
+        index, leg, name, bound = outside
+        raise KinematicsError(f'poses[{index}]: leg_{leg + 1} stroke {stroke[index, leg]:.6g} m '
+                              f'is beyond {name} {bound:.6g} m')
     condition = condition_numbers(geometry, positions, quaternions)
     bad = np.flatnonzero(~(condition <= geometry.max_condition))
     if bad.size:
         raise KinematicsError(
-            f'waypoint {bad[0]}: near-singular pose, inverse Jacobian condition number '
+            f'poses[{bad[0]}]: near-singular pose, inverse Jacobian condition number '
             f'{condition[bad[0]]:.4g} exceeds max_condition {geometry.max_condition:g}')
     return stroke
 

@@ -238,9 +238,10 @@ def plan_horizon(problem: Problem, options: SolverOptions = STREAM_OPTIONS) -> P
     :data:`HOPELESS_RATIO`, moving the knots cannot help, so the anchored solve is skipped,
     and the evaluated :func:`catch_up` is found first. With a deadline (the node's) it is
     the answer at once: the optimising fallbacks need 0.1-1.5 s for such a horizon, so
-    they ran out of time and the horizon was dropped. Without one (offline) they run,
-    since they catch up sooner, and the catch-up is the answer where they fail. Past the
-    options' deadline no further fallback is tried.
+    they ran out of time and the horizon was dropped. Without one (offline) they run, and
+    the catch-up is the answer where they fail or reach the newest point later (an
+    unconverged minimum time can end several times longer). Past the options' deadline no
+    further fallback is tried.
     """
     ratio = float(evaluate(problem, anchored_intervals(problem)).peaks.ratios.max())
     caught_up = None
@@ -256,7 +257,8 @@ def plan_horizon(problem: Problem, options: SolverOptions = STREAM_OPTIONS) -> P
         reason = anchored.message
 
     def answer(result):
-        if not result.feasible and caught_up is not None:
+        if caught_up is not None and (not result.feasible
+                                      or caught_up.execution_time < result.execution_time):
             result = caught_up
         return replace(result, message=f'{result.message} (anchored: {reason})')
 
@@ -283,9 +285,9 @@ def catch_up(problem: Problem) -> Plan | None:
     :data:`STOP_SHARES` of its duration, is evaluated without optimising (about a
     millisecond each) for durations from the newest point's due time up by
     :data:`CATCH_UP_STRETCH` per try. The command then reaches the newest point late, but
-    moving with the stream. The optimising fallbacks of :func:`plan_horizon` catch up
-    sooner, but need 0.1-1.5 s for such a horizon: under the node's deadline they failed,
-    and every horizon after the first late one was dropped.
+    moving with the stream. The optimising fallbacks of :func:`plan_horizon` often catch
+    up sooner, but need 0.1-1.5 s for such a horizon: under the node's deadline they
+    failed, and every horizon after the first late one was dropped.
     """
     period = problem.servo_period
     due = float(problem.anchoring.nominal_times[-1])
