@@ -20,6 +20,7 @@ repeated runs (wall clock, shared machine: read the ratios, not the absolute val
 """
 
 import argparse
+import contextlib
 import dataclasses
 import json
 from pathlib import Path
@@ -227,32 +228,56 @@ def latency_rows(requests: int):
             for row in _latency_rows(requests, arguments)]
 
 
-def _latency_rows(requests: int, arguments):
-    """:func:`latency_rows` for one planner started with ``arguments``."""
+@contextlib.contextmanager
+def _running_nodes(arguments, servo=False):
+    """
+    Start a planner (and a mock servo) on this run's DDS domain; yield a client and a folder.
+
+    The nodes' logs are kept only where a run failed (the error names the folder).
+    """
     import os
     import shutil
     import tempfile
-    from scipy.spatial.transform import Rotation
-    from .core.poses import load_platform
-    from .demo import Client, pose_request, send_until_acknowledged
-    from .launch import isolated_environment, start_node, stop_node
+    from .demo import Client
+    from .launch import isolated_environment, start_node, stop_node, this_process_in
     params = config_path('stewart_platform.yaml')
-    geometry = load_platform(params)
     work = Path(tempfile.mkdtemp(prefix='jerk_planner_bench_'))
     env = isolated_environment(work / 'ros_log', int(os.environ.get('ROS_DOMAIN_ID', '77')))
-    previous = {k: os.environ.get(k) for k in env}
-    os.environ.update(env)
-    planner = start_node('planner_node', ['--params-file', str(params), '-p', "state_topic:=''",
-                                          *arguments], env, work / 'planner.log')
-    client = Client(decode_plans=False)
+    with this_process_in(env):
+        nodes = [start_node('planner_node', ['--params-file', str(params), *arguments], env,
+                            work / 'planner.log')]
+        if servo:
+            nodes.append(start_node('mock_servo_node', [
+                '-p', f'output_dir:={work}', '-p', 'bag_name:=bag', '-p', 'settle_time:=0.1'],
+                env, work / 'servo.log'))
+        client = Client(decode_plans=False)
+        try:
+            yield client, work
+        except Exception as error:
+            error.add_note(f'node logs: {work}')
+            raise
+        finally:
+            client.close()
+            for node in nodes:
+                stop_node(node)
+    shutil.rmtree(work, ignore_errors=True)
+
+
+def _latency_rows(requests: int, arguments):
+    """:func:`latency_rows` for one planner started with ``arguments``."""
+    from scipy.spatial.transform import Rotation
     from trajectory_msgs.msg import JointTrajectory
+    from .core.poses import load_platform
+    from .demo import pose_request, send_until_acknowledged
     from .planner_node import TRAJECTORY_QOS
-    arrivals = []
-    client.node.create_subscription(JointTrajectory, '/jerk_planner/joint_trajectory',
-                                    lambda _: arrivals.append(time.perf_counter()), TRAJECTORY_QOS,
-                                    raw=True)
+    geometry = load_platform(config_path('stewart_platform.yaml'))
     rows = []
-    try:
+    with _running_nodes(['-p', "state_topic:=''", *arguments]) as (
+            client, _):
+        arrivals = []
+        client.node.create_subscription(JointTrajectory, '/jerk_planner/joint_trajectory',
+                                        lambda _: arrivals.append(time.perf_counter()),
+                                        TRAJECTORY_QOS, raw=True)
         home = pose_request(geometry.home_position[None, :], np.array([[0, 0, 0, 1.0]]))
         send_until_acknowledged(client, client.poses, home, 30.0)
         rng = np.random.default_rng(0)
@@ -274,19 +299,59 @@ def _latency_rows(requests: int, arguments):
                          'p50_ms': float(np.percentile(latencies, 50) * 1e3),
                          'p99_ms': float(np.percentile(latencies, 99) * 1e3),
                          'max_ms': float(np.max(latencies) * 1e3)})
-    except Exception as error:
-        error.add_note(f'planner log: {work / "planner.log"}')
-        raise
-    finally:
-        client.close()
-        stop_node(planner)
-        for key, value in previous.items():
-            if value is None:
-                os.environ.pop(key, None)
-            else:
-                os.environ[key] = value
-    # The planner's log is kept only where a run failed (the error names it).
-    shutil.rmtree(work, ignore_errors=True)
+    return rows
+
+
+#: Horizons of the stream rows, in instruction cycles (the default is 3).
+STREAM_HORIZONS = (2, 3, 4, 5, 8)
+
+
+def stream_rows(runs: int, poses: int = 80):
+    """
+    Share of stream horizons the planner node publishes on time, per ``stream.horizon``.
+
+    A 2 deg roll streamed as ``poses`` PoseStamped at the 20 ms cycle, back and forth,
+    ``runs`` times per horizon, to a planner and a mock servo over DDS; the lead is
+    50 ms or ``horizon - 1`` cycles, whichever is shorter.
+    """
+    from geometry_msgs.msg import PoseStamped
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParametersAtomically
+    from .core.poses import load_platform
+    from .demo import published_on_time, roll_stream, send_until_acknowledged, stream_pose
+    from .demo import stream_poses, wait_for_stream_end
+    geometry = load_platform(config_path('stewart_platform.yaml'))
+    rows = []
+    with _running_nodes([], servo=True) as (client, _):
+        publisher = client.node.create_publisher(PoseStamped, '/jerk_planner/pose_stream', 50)
+        setter = client.node.create_client(SetParametersAtomically,
+                                           '/jerk_planner/set_parameters_atomically')
+        client.wait(setter.service_is_ready, 30.0, 'the parameter service')
+        # A pose in a foreign frame is refused at once: once its refusal is heard, the
+        # planner has discovered this publisher too.
+        send_until_acknowledged(client, publisher, stream_pose(
+            geometry.home_position, [0, 0, 0, 1.0], frame_id='bench_discovery'), 30.0)
+        angle = 0.0
+        for horizon in STREAM_HORIZONS:
+            lead = min(0.05, (horizon - 1) * 0.02)
+            future = setter.call_async(SetParametersAtomically.Request(parameters=[
+                Parameter(name='stream.horizon', value=ParameterValue(
+                    type=ParameterType.PARAMETER_INTEGER, integer_value=horizon)),
+                Parameter(name='stream.lead_time', value=ParameterValue(
+                    type=ParameterType.PARAMETER_DOUBLE, double_value=lead))]))
+            client.wait(future.done, 30.0, 'the parameters')
+            shares = []
+            for _ in range(runs):
+                target = -2.0 if angle > 0 else 2.0
+                first, answers = len(client.plan_stamps), len(client.planner_messages)
+                sent = stream_poses(client, publisher, roll_stream(geometry, angle, target,
+                                                                   poses), 0.02)
+                angle = target
+                wait_for_stream_end(client, answers)
+                shares.append(published_on_time(client.plan_stamps[first:], sent, lead, 1))
+            rows.append({'horizon_cycles': horizon, 'lag_ms': horizon * 20.0,
+                         'lead_ms': lead * 1e3, 'poses': poses, 'runs': runs,
+                         'published_on_time': shares})
     return rows
 
 
@@ -322,6 +387,7 @@ def main(argv=None):
     parser.add_argument('--repeats', type=int, default=7)
     parser.add_argument('--out', default='runs/bench.json')
     parser.add_argument('--latency-requests', type=int, default=200)
+    parser.add_argument('--stream-runs', type=int, default=3)
     args = parser.parse_args(argv)
     thread_policy.apply()
     rows = solver_rows(args.repeats)
@@ -372,11 +438,19 @@ def main(argv=None):
     print(table(['timing', 'poses', 'requests', 'p50 [ms]', 'p99 [ms]', 'max [ms]'],
                 [[r['timing'], r['poses'], r['requests'], f"{r['p50_ms']:.1f}",
                   f"{r['p99_ms']:.1f}", f"{r['max_ms']:.1f}"] for r in latency]))
+    streams = stream_rows(args.stream_runs)
+    print('\nStreaming in the node: a 2 deg roll, 80 PoseStamped at 20 ms, planner and servo '
+          'over DDS; share of horizons published on time, per run')
+    print(table(['stream.horizon [cycles]', 'lag [ms]', 'lead [ms]', 'published on time',
+                 'lowest'],
+                [[r['horizon_cycles'], f"{r['lag_ms']:g}", f"{r['lead_ms']:g}",
+                  ', '.join(f'{share:.2f}' for share in r['published_on_time']),
+                  f"{min(r['published_on_time']):.2f}"] for r in streams]))
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({'solver': rows, 'scale': scale, 'quality': quality,
                                'minimum_time': minimum, 'messages': messages,
-                               'latency': latency}, indent=2))
+                               'latency': latency, 'streams': streams}, indent=2))
     print(f'\nwrote {out}')
     return 0
 

@@ -21,16 +21,19 @@ two periods at the 20 ms instruction cycle) as poses; waits for the servo to fin
 stops both nodes with SIGINT, reads the bag back and prints a summary.
 """
 
-import os
 from pathlib import Path
 
+import numpy as np
 
+from .cdr import decode_joint_trajectory
 from .core.poses import load_platform, roll_trajectory
 from .core.problem_file import load_problem
-from .launch import isolated_environment, start_node, stop_node, wait_until
+from .launch import isolated_environment, start_node, stop_node, this_process_in, wait_until
 from .resources import config_path
 
 DISCOVERY_TIMEOUT = 15.0
+#: The servo period of the demo's configuration, ns.
+SERVO_PERIOD_NS = 1_000_000
 
 
 class DemoError(Exception):
@@ -59,19 +62,35 @@ class Client:
                                                  10)
         self.poses = self.node.create_publisher(PoseArray, '/jerk_planner/waypoints', 10)
         self.path = self.node.create_publisher(Path, '/jerk_planner/path', 10)
-        self.plans = []
-        self.servo = {}
-        self.planner_messages = []
-        self.acknowledgements = 0
         # Latched like the publisher, but deep: a stream publishes a plan every cycle, and
         # a depth of 1 would drop plans whenever this node spins late.
         every_plan = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_LAST,
                                 reliability=ReliabilityPolicy.RELIABLE,
                                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.plans = []
+        #: Every plan received as arrays (DecodedTrajectory), its header stamp and its end
+        #: (ns, at the demo's 1 ms servo period), read from its bytes: cheap enough for a
+        #: client that streams poses on time.
+        self.decoded_plans = []
+        self.plan_stamps = []
+        self.plan_ends = []
+        self.node.create_subscription(JointTrajectory, '/jerk_planner/joint_trajectory',
+                                      self._on_plan_bytes, every_plan, raw=True)
+        self.servo = {}
+        self.planner_messages = []
+        #: When the planner sent each of them, ns on the ROS clock.
+        self.planner_message_stamps = []
+        self.acknowledgements = 0
         if decode_plans:
             self.node.create_subscription(JointTrajectory, '/jerk_planner/joint_trajectory',
                                           lambda m: self.plans.append(m), every_plan)
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 50)
+
+    def _on_plan_bytes(self, data):
+        plan = decode_joint_trajectory(data)
+        self.decoded_plans.append(plan)
+        self.plan_stamps.append(plan.stamp_ns)
+        self.plan_ends.append(plan.stamp_ns + (plan.positions.shape[0] - 1) * SERVO_PERIOD_NS)
 
     def _on_diagnostics(self, message):
         for status in message.status:
@@ -80,6 +99,8 @@ class Client:
                 self.servo = {'state': status.message, **values}
             elif status.name == 'jerk_planner: plan':
                 self.planner_messages.append(status.message)
+                self.planner_message_stamps.append(
+                    message.header.stamp.sec * 10**9 + message.header.stamp.nanosec)
             elif status.name == 'jerk_planner: request':
                 self.acknowledgements += 1
 
@@ -142,6 +163,86 @@ def pose_request(positions, quaternions):
     return message
 
 
+def stream_pose(position, quaternion, stamp_ns=0, frame_id='base_link'):
+    """Build one geometry_msgs/PoseStamped of a pose stream (stamp 0: timed on arrival)."""
+    from geometry_msgs.msg import PoseStamped
+    message = PoseStamped()
+    message.header.frame_id = frame_id
+    message.header.stamp.sec, message.header.stamp.nanosec = divmod(int(stamp_ns), 10**9)
+    message.pose = pose_request(np.asarray(position)[None, :],
+                                np.asarray(quaternion)[None, :]).poses[0]
+    return message
+
+
+def stream_poses(client, publisher, messages, cycle):
+    """
+    Publish ``messages`` one every ``cycle`` s (None: skip that cycle), spinning between.
+
+    Returns the ROS time (ns) at which each was published, None for a skipped one. The
+    cyclic garbage collector is paused meanwhile: in a large process (a test run) one full
+    collection held the publisher for 330 ms, which ends a stream.
+    """
+    import gc
+    import time
+    clock = client.node.get_clock()
+    sent = []
+    collecting = gc.isenabled()
+    gc.disable()
+    try:
+        started = time.monotonic()
+        for index, message in enumerate(messages):
+            sent.append(None if message is None else clock.now().nanoseconds)
+            if message is not None:
+                publisher.publish(message)
+            deadline = started + cycle * (index + 1)
+            while time.monotonic() < deadline:
+                client.spin(max(deadline - time.monotonic(), 0.0))
+    finally:
+        if collecting:
+            gc.enable()
+    return sent
+
+
+def roll_stream(geometry, start_deg, end_deg, count):
+    """Build a pose stream rolling about x from ``start_deg`` to ``end_deg`` (smoothstep)."""
+    from scipy.spatial.transform import Rotation
+    s = np.linspace(0, 1, count)
+    roll = np.radians(start_deg + (end_deg - start_deg) * (10 * s**3 - 15 * s**4 + 6 * s**5))
+    return [stream_pose(geometry.home_position, q)
+            for q in Rotation.from_euler('x', roll[:, None]).as_quat()]
+
+
+def wait_for_stream_end(client, messages_before, timeout=30.0):
+    """
+    Wait until a stream has ended and its command has been executed.
+
+    The planner says so after the stream's last pose: the plan of its stop at rest (a
+    ``min_time`` plan), or that the command already ends there at rest;
+    ``messages_before`` is the count of the planner's messages before the stream.
+    """
+    clock = client.node.get_clock()
+    client.wait(lambda: any(m.startswith(('min_time', 'pose_stream: ended'))
+                            for m in client.planner_messages[messages_before:])
+                and clock.now().nanoseconds > client.plan_ends[-1], timeout,
+                "the stream's end at rest")
+
+
+def published_on_time(plan_stamps, sent, lead, since=0):
+    """
+    Share of the poses sent from index ``since`` on whose horizon plan was published.
+
+    A horizon plan takes over ``lead`` s after its pose arrives, so the plans counted are
+    those that take over from half a lead after pose ``since`` was sent to a lead and
+    10 ms after the last one (the stop at rest comes three cycles later). Poses not sent
+    (None) are not counted.
+    """
+    times = [t for t in sent[since:] if t is not None]
+    stamps = np.asarray(plan_stamps)
+    lead_ns = lead * 1e9
+    counted = np.sum((stamps > times[0] + lead_ns / 2) & (stamps <= times[-1] + lead_ns + 1e7))
+    return min(float(counted) / len(times), 1.0)
+
+
 def send_until_acknowledged(client, publisher, message, timeout=DISCOVERY_TIMEOUT):
     """
     Publish a request until the planner acknowledges it on /diagnostics.
@@ -179,9 +280,14 @@ def _execute(client, publisher, message, what, plans_before, timeout):
 def run(out_dir) -> Path:
     """Run the demo; return the bag directory. Raises DemoError on any failure."""
     out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
     env = isolated_environment(out_dir / 'ros_log')
-    os.environ.update(env)  # this process's own client joins the same domain
     print(f'ROS_DOMAIN_ID={env["ROS_DOMAIN_ID"]}, discovery on localhost only')
+    with this_process_in(env):  # this process's own client joins the same domain
+        return _run_nodes(out_dir, env)
+
+
+def _run_nodes(out_dir, env):
     params = str(config_path('stewart_platform.yaml'))
     planner = start_node('planner_node', ['--params-file', params], env, out_dir / 'planner.log')
     servo = start_node('mock_servo_node', ['-p', f'output_dir:={out_dir}', '-p',

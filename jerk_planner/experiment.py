@@ -168,6 +168,8 @@ def run(out_dir, params=None) -> dict:
                 np.abs(delayed).max())
             results[name]['delayed_reference_roll_error_mean_deg'] = float(
                 np.abs(delayed).mean())
+            results[name]['delayed_reference_roll_error_middle_max_deg'] = float(
+                np.abs(delayed[middle & (analysis.run.times > delay + FREE_ENDS + 0.2)]).max())
         if name in PAPER:
             results[name]['paper_roll_error_max_deg'] = PAPER[name][0]
             results[name]['paper_roll_error_mean_deg'] = PAPER[name][1]
@@ -204,6 +206,8 @@ ROWS = (('roll error vs own command, max [deg]', 'roll_error_max_deg'),
         ('vs reference delayed by its lag, max [deg]', 'delayed_reference_roll_error_max_deg'),
         ('vs reference delayed by its lag, mean [deg]',
          'delayed_reference_roll_error_mean_deg'),
+        (f'delayed, max over {FREE_ENDS + 0.2:g} s after its start to '
+         f'{4 - FREE_ENDS - 0.2:g} s [deg]', 'delayed_reference_roll_error_middle_max_deg'),
         ('largest via-point shift from its nominal time [ms]', 'max_knot_shift_ms'),
         ('actuator tracking error, max [mm]', 'tracking_error_max_mm'),
         ('peak |jerk| [m/s³] (ratio to limit)', 'peak_jerk'),

@@ -20,6 +20,7 @@ so parallel runs never see each other and nothing leaves the machine, and Fast D
 shared-memory segment that holds a whole plan (``config/fastdds_localhost.xml``).
 """
 
+import contextlib
 import os
 from pathlib import Path
 import random
@@ -43,6 +44,21 @@ def isolated_environment(log_dir, domain_id=None) -> dict:
     env['PYTHONUNBUFFERED'] = '1'
     env.setdefault('FASTRTPS_DEFAULT_PROFILES_FILE', str(config_path('fastdds_localhost.xml')))
     return env
+
+
+@contextlib.contextmanager
+def this_process_in(env):
+    """Put this process (its own client node) in ``env`` meanwhile; restore it after."""
+    previous = {key: os.environ.get(key) for key in env}
+    os.environ.update(env)
+    try:
+        yield
+    finally:
+        for key, value in previous.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
 
 
 def start_node(module: str, arguments, env, log_path) -> subprocess.Popen:

@@ -57,7 +57,8 @@ from .core.poses import PLATFORM_KEYS
 from .core.problem import Mode, ProblemError
 from .core.request import check_request, check_strokes, MotionState, plan_request
 from .core.stewart import check_reachable, KinematicsError
-from .core.streaming import horizon_problem, plan_horizon, STREAM_OPTIONS, with_stop
+from .core.streaming import (horizon_problem, keeps_catching_up, newest_time, plan_horizon,
+                             STREAM_OPTIONS, with_stop)
 from .messages import diagnostic_status, NANOSECONDS, sampled_trajectory_from_cdr
 from .waypoint_messages import (joint_waypoints_from_message, path_from_message,
                                 pose_arrays, poses_from_message)
@@ -85,6 +86,8 @@ REPLAN_TIMEOUT = 60.0
 GIL_SWITCH_INTERVAL = 0.0005
 #: A stream plan's solver stops this long (s) before its takeover, to leave time to publish.
 PUBLISH_MARGIN = 0.01
+#: What _plan_stream returns for messages when the running catch-up plan is kept.
+KEEP_RUNNING = object()
 #: A stream plan must be ready this long (s) before its takeover, or it is dropped: one
 #: that reaches the servo after its start is joined part-way, and even 1 ms late that
 #: makes a jerk of up to twice the limit at the switch (measured in the servo's bag).
@@ -167,7 +170,8 @@ class _StateReader:
 
     def __init__(self, context, state_topic, trajectory_topic, callback, joint_names,
                  period_ns):
-        self.node = rclpy.create_node('jerk_planner_servo_state', context=context)
+        # A leading underscore hides the helper node from `ros2 node list`.
+        self.node = rclpy.create_node('_jerk_planner_servo_state', context=context)
         self.trajectory = None
         self.state_topic = state_topic
         if trajectory_topic:
@@ -201,7 +205,9 @@ class _StateReader:
         points, had not arrived 0.5 s after the state publisher's discovery), for a state until
         :data:`DISCOVERED_WAIT` after its publisher was discovered. So a servo that is
         discovered but publishes no state (the mock servo before its first trajectory) is
-        not waited for long: waiting for its state made the first plan 6-10 s late.
+        not waited for long: waiting for its state made the first plan 6-10 s late. Past
+        those times, a servo that has published no state, or none discovered, is not
+        waited for at all (every horizon of a first stream would lose the wait).
         """
         taken = self.states_taken
         deadline = time.monotonic() + STATE_READ_TIME
@@ -209,10 +215,14 @@ class _StateReader:
             now = time.monotonic()
             if self.discovered_at is None and self.node.count_publishers(self.state_topic):
                 self.discovered_at = now
-            if (self.trajectory is None and moving()) or self.discovered_at is None:
+            if self.trajectory is None and moving():
                 give_up = max(deadline, self.waits_until)
+            elif self.discovered_at is None:
+                give_up = self.waits_until
+            elif self.states_taken == 0:
+                give_up = self.discovered_at + DISCOVERED_WAIT
             else:
-                give_up = max(deadline, self.discovered_at + DISCOVERED_WAIT)
+                give_up = deadline
             if now >= give_up:
                 return
             self.executor.spin_once(timeout_sec=min(give_up - now, STATE_READ_TIME))
@@ -475,11 +485,14 @@ class PlannerNode(Node):
         now = self.get_clock().now().nanoseconds
         running = self._running
         if running is None:
-            earliest = now + int(lead * NANOSECONDS)
             if self._state_reader is None:
-                return earliest, None
+                return now + int(lead * NANOSECONDS), None
+            # A read can wait for the servo's state (up to STATE_READ_TIME, longer right
+            # after start-up), so the lead counts from when it returns: counted from
+            # before, a stream's first plans were 40 ms late at a 20 ms lead, every time.
             self._state_reader.read(lambda: self._servo_state is not None and bool(
                 np.any(np.abs(self._servo_state.velocities) > SERVO_STATE_SNAP)))
+            earliest = self.get_clock().now().nanoseconds + int(lead * NANOSECONDS)
             executing = self._state_reader.command_from(earliest)
             if executing is not None:
                 stamp, *state = executing
@@ -555,6 +568,10 @@ class PlannerNode(Node):
         result = check_strokes(with_stop(plan_horizon(problem, options), options), settings)
         if not result.feasible:
             return result, stamp, None
+        running = self._running
+        if running is not None and keeps_catching_up(
+                running.plan, running.stamp_ns / NANOSECONDS, result, stamp / NANOSECONDS):
+            return result, stamp, KEEP_RUNNING
         messages = self._messages(result, stamp, settings)
         late = self.get_clock().now().nanoseconds - stamp + TRANSPORT_MARGIN * NANOSECONDS
         if late > 0:
@@ -568,6 +585,13 @@ class PlannerNode(Node):
         try:
             if request.stream is not None:
                 result, stamp, messages = self._plan_stream(settings, request)
+            elif request.source == 'pose_stream stop' and self._ends_at_rest_at(
+                    request.waypoints[-1]):
+                self._send_diagnostics(diagnostic_status(
+                    'jerk_planner: plan', DiagnosticStatus.OK,
+                    'pose_stream: ended; the command already ends at its last pose, at rest',
+                    {'status': 'ok', 'source': request.source}))
+                return True, 'the stream ended at its last pose'
             elif request.source == 'pose_stream stop':
                 result, stamp, messages = self._plan_in_time(
                     replace(settings, mode=Mode.MIN_TIME, timing='free', part_size=0),
@@ -577,6 +601,13 @@ class PlannerNode(Node):
         except ProblemError as error:
             self._report_rejected(str(error))
             return False, str(error)
+        if messages is KEEP_RUNNING:
+            arrival = self._running.stamp_ns / NANOSECONDS + newest_time(self._running.plan)
+            message = (f'pose_stream: catching up, the running plan reaches the stream '
+                       f'{(arrival - stamp / NANOSECONDS) * 1e3:.0f} ms after this takeover')
+            self._send_diagnostics(diagnostic_status('jerk_planner: plan', DiagnosticStatus.OK,
+                                                     message, {'status': 'catching_up'}))
+            return True, message
         self._publish_diagnostics(result)
         if not result.feasible:
             self.get_logger().warning(f'not published: {result.message}')
@@ -594,6 +625,14 @@ class PlannerNode(Node):
             f'published ({request.source}) {(time.monotonic() - request.received) * 1e3:.1f} ms '
             f'after the request arrived (solved in {result.solve_time_s * 1e3:.1f} ms): {summary}')
         return True, summary
+
+    def _ends_at_rest_at(self, position) -> bool:
+        """Whether the running plan ends at ``position`` with zero velocity and acceleration."""
+        if self._running is None:
+            return False
+        end = MotionState.of_plan(self._running.plan, np.inf)
+        return bool(np.allclose(end.positions, position, rtol=0, atol=1e-12)
+                    and not np.any(end.velocities) and not np.any(end.accelerations))
 
     def _messages(self, result, stamp, settings):
         """Serialize the servo-period and the knot JointTrajectory of a plan at ``stamp``."""

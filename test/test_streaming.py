@@ -22,7 +22,8 @@ from jerk_planner.core.request import MotionState
 from jerk_planner.core.sampling import sampled_peaks
 from jerk_planner.core.sqp import SolverOptions
 from jerk_planner.core.streaming import (
-    catch_up, horizon_problem, plan_horizon, run_stream, STREAM_OPTIONS, StreamSettings)
+    catch_up, horizon_problem, keeps_catching_up, newest_time, plan_horizon, run_stream,
+    STREAM_OPTIONS, StreamSettings)
 import numpy as np
 import pytest
 
@@ -135,3 +136,14 @@ def test_the_catch_up_is_the_answer_where_the_optimising_fallbacks_fail(monkeypa
         status=streaming.PlanStatus.INFEASIBLE))
     result = plan_horizon(problem, failing)
     assert result.feasible and result.message.startswith('caught up')
+
+
+def test_a_running_catch_up_is_kept_until_it_reaches_the_stream():
+    problem, _ = _behind()
+    running = catch_up(problem)
+    arrival = newest_time(running)
+    later = catch_up(problem)
+    assert keeps_catching_up(running, 0.0, later, CYCLE)
+    assert not keeps_catching_up(running, 0.0, later, arrival + 1e-3)
+    following = dataclasses.replace(later, message='fixed_time T=0.2 s')
+    assert not keeps_catching_up(running, 0.0, following, CYCLE)

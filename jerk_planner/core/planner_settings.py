@@ -54,8 +54,8 @@ DEFAULTS = {
     'retiming_tolerance': 0.0,
     'retiming_weight': 0.0,
     'retiming_free_ends': 0.0,
-    'stream.horizon': 8,
-    'stream.lead_time': 0.05,
+    'stream.horizon': 3,
+    'stream.lead_time': 0.04,
     'solver_time_budget': 0.0,
     'max_execution_time': 60.0,
 }

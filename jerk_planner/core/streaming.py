@@ -57,6 +57,8 @@ STREAM_OPTIONS = SolverOptions(diagnose_infeasible=False, max_iterations=60,
 HOPELESS_RATIO = 2.0
 #: A catch-up plan's duration grows by this factor per try, from the newest point's due time.
 CATCH_UP_STRETCH = 1.25
+#: How a catch-up plan's message starts.
+CAUGHT_UP = 'caught up:'
 #: Durations tried for a catch-up plan: up to 1.25^24 (about 200) x the due time.
 CATCH_UP_TRIES = 24
 #: Durations tried for a stop, in multiples of the estimated braking time.
@@ -217,7 +219,7 @@ def run_stream(points, stream: StreamSettings, limits: Limits, servo_period=0.00
         solve_times.append(time.perf_counter() - started)
         if result.feasible:
             pieces.append((takeover, result))
-            lateness.append(takeover + _newest_time(result)
+            lateness.append(takeover + newest_time(result)
                             - (index * stream.cycle + stream.delay))
         else:
             dropped += 1
@@ -296,10 +298,31 @@ def catch_up(problem: Problem) -> Plan | None:
     for _ in range(CATCH_UP_TRIES):
         attempt = evaluate(replace(newest, execution_time=duration), duration * STOP_SHARES)
         if attempt.feasible:
-            return replace(attempt, message=f'caught up: the newest point at {duration:g} s, '
+            return replace(attempt, message=f'{CAUGHT_UP} the newest point at {duration:g} s, '
                                             f'{duration - due:.3g} s after it is due')
         duration = np.ceil(duration * CATCH_UP_STRETCH / period) * period
     return None
+
+
+def is_catch_up(result: Plan) -> bool:
+    """Whether a horizon plan is a :func:`catch_up` (with or without its stop)."""
+    return result.message.startswith(CAUGHT_UP)
+
+
+def keeps_catching_up(running: Plan, running_start: float, result: Plan,
+                      takeover: float) -> bool:
+    """
+    Whether a new catch-up should not replace a running one that has not yet caught up.
+
+    Each catch-up reaches the newest point as soon as its evaluated spline allows, from
+    the state at its takeover; replacing one by the next every cycle keeps the command
+    that far behind for good (a stream starting 1 deg from the platform stayed 0.35 s
+    behind for 2 s), since every plan aims as far ahead again. So a running catch-up is
+    kept until it reaches its newest point (``running_start``, ``takeover``: s, one
+    clock), and only a plan that follows the stream again replaces it earlier.
+    """
+    return (is_catch_up(result) and is_catch_up(running)
+            and running_start + newest_time(running) > takeover + 1e-9)
 
 
 def with_stop(result: Plan, options: SolverOptions = STREAM_OPTIONS) -> Plan:
@@ -348,7 +371,7 @@ def _stop_problem(result: Plan, duration: float) -> Problem:
                    joint_names=problem.joint_names)
 
 
-def _newest_time(result: Plan) -> float:
+def newest_time(result: Plan) -> float:
     """Time of a horizon plan's newest point: the knot after its second virtual one, s."""
     return float(result.spline.times[result.virtual_knots[1] + 1])
 
@@ -362,7 +385,7 @@ def _executed(pieces, first_point, period):
     stalls = 0
     for number, (takeover, result) in enumerate(pieces):
         until = pieces[number + 1][0] if number + 1 < len(pieces) else np.inf
-        if takeover + _newest_time(result) < until - 1e-9:
+        if takeover + newest_time(result) < until - 1e-9:
             stalls += number + 1 < len(pieces)
         window = (grid >= takeover - 1e-9) & (grid < until - 1e-9)
         local = np.clip(grid[window] - takeover, 0, result.execution_time)
