@@ -32,16 +32,18 @@ goes on (or the servo holds its last command); one whose start is already past i
 from the offset it has reached.
 """
 
-from dataclasses import fields
+from dataclasses import fields, replace
 from datetime import datetime, timezone
 from pathlib import Path
 import signal
+import sys
 import threading
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseArray
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 import rclpy
+from rclpy.exceptions import InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
@@ -50,7 +52,9 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from . import thread_policy
+from .bag import BagError
 from .core.execution import TrajectoryExecutor
+from .core.problem import ProblemError
 from .core.servo_model import ActuatorParameters, ServoModel
 from .messages import diagnostic_status, NANOSECONDS, sampled_trajectory_from_cdr
 from .planner_node import LATCHED, TRAJECTORY_QOS
@@ -66,37 +70,52 @@ def confined_bag_directory(root, name) -> Path:
     return target
 
 
+#: The servo's own parameters, all read-only: name, default, description, range (the
+#: ``actuator.*`` ones come from :class:`ActuatorParameters`).
+SERVO_PARAMETERS = (
+    ('servo_period', 0.001, 'servo period, s', (1e-4, 0.1)),
+    ('output_dir', 'runs', 'folder for bags', None),
+    ('bag_name', '', "bag folder name inside output_dir ('': the UTC time at start-up, so a "
+                     'restart from a parameter dump writes a new bag)', None),
+    ('max_command_jump', 0.001, 'largest jump of the command a new trajectory may cause at '
+                                'its takeover, m; beyond it the trajectory is refused',
+     (0.0, 1.0)),
+    ('settle_time', 0.5, 'how long to keep logging after a trajectory ends, s', (0.0, 60.0)),
+    ('flush_period', 0.25, 'the bag is flushed at least this often, s (the most a kill '
+                           'loses)', (0.01, 60.0)),
+)
+
+
+def _descriptor(name, description, bounds, read_only):
+    """One parameter's own descriptor (rclpy names it; a shared one named them all alike)."""
+    descriptor = ParameterDescriptor(name=name, description=description, read_only=read_only)
+    if bounds is not None:
+        descriptor.floating_point_range = [FloatingPointRange(from_value=float(bounds[0]),
+                                                              to_value=float(bounds[1]))]
+    return descriptor
+
+
 class MockServoNode(Node):
 
     def __init__(self):
         super().__init__('mock_servo')
-        read_only = ParameterDescriptor(read_only=True)
-        self.period = self.declare_parameter(
-            'servo_period', 0.001, ParameterDescriptor(
-                description='servo period, s', read_only=True)).value
-        output_dir = self.declare_parameter('output_dir', 'runs', ParameterDescriptor(
-            description='folder for bags', read_only=True)).value
-        default_name = datetime.now(timezone.utc).strftime('%Y%m%dT%H%M%SZ')
-        bag_name = self.declare_parameter('bag_name', default_name, ParameterDescriptor(
-            description='bag folder name inside output_dir (default: UTC time)',
-            read_only=True)).value
-        self.max_command_jump = self.declare_parameter(
-            'max_command_jump', 0.001, ParameterDescriptor(
-                description='largest jump of the command a new trajectory may cause at its '
-                            'takeover, m; beyond it the trajectory is refused',
-                read_only=True)).value
-        self.settle_time = self.declare_parameter('settle_time', 0.5, ParameterDescriptor(
-            description='how long to keep logging after a trajectory ends, s',
-            read_only=True)).value
-        flush_period = self.declare_parameter('flush_period', 0.25, ParameterDescriptor(
-            description='the bag is flushed at least this often, s (the most a kill loses)',
-            read_only=True)).value
+        values = {name: self.declare_parameter(name, default, _descriptor(
+            name, description, bounds, read_only=True)).value
+            for name, default, description, bounds in SERVO_PARAMETERS}
+        self.period = values['servo_period']
+        self.max_command_jump = values['max_command_jump']
+        self.settle_time = values['settle_time']
         self.actuator = ActuatorParameters(**{
-            item.name: float(self.declare_parameter(f'actuator.{item.name}', item.default,
-                                                    read_only).value)
+            item.name: float(self.declare_parameter(
+                f'actuator.{item.name}', item.default, _descriptor(
+                    f'actuator.{item.name}', item.metadata['description'],
+                    item.metadata['range'], not item.metadata['adjustable'])).value)
             for item in fields(ActuatorParameters)})
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        bag_name = values['bag_name'] or datetime.now(timezone.utc).strftime('%Y%m%dT%H%M%SZ')
+        directory = confined_bag_directory(values['output_dir'], bag_name)
         self.period_ns = int(round(self.period * NANOSECONDS))
-        self.bag = open_servo_bag(confined_bag_directory(output_dir, bag_name), flush_period)
+        self.bag = open_servo_bag(directory, values['flush_period'])
         self.model = None
         self.execution = TrajectoryExecutor(int(self.settle_time * NANOSECONDS),
                                             self.max_command_jump)
@@ -120,6 +139,19 @@ class MockServoNode(Node):
         self.get_logger().info(f'logging to {self.bag.directory} (resonance '
                                f'{self.actuator.resonance_hz:.1f} Hz)')
 
+    def _on_set_parameters(self, parameters):
+        """Change the controller's gains and saturations while running; refuse the rest."""
+        changes = {p.name.split('.', 1)[1]: p.value for p in parameters
+                   if p.name.startswith('actuator.')}
+        try:
+            actuator = replace(self.actuator, **changes)
+        except ProblemError as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        self.actuator = actuator
+        if self.model is not None:
+            self.model.parameters = actuator
+        return SetParametersResult(successful=True)
+
     def _logger_for(self, topic):
         def log(data):
             self.bag.write_raw(topic, data, self.get_clock().now().nanoseconds)
@@ -132,6 +164,12 @@ class MockServoNode(Node):
         if trajectory is None:
             self.get_logger().warning('ignored a trajectory without points, velocities or '
                                       'accelerations')
+            return
+        ended = now - trajectory.end_ns
+        if ended > 0:
+            # A planner's latched plan, met by a servo started after it had ended.
+            self.get_logger().info(f'ignored a trajectory that ended {ended / 1e9:.3f} s '
+                                   'before it arrived: nothing to execute')
             return
         self.trajectories_received += 1
         if self.model is None:
@@ -202,7 +240,11 @@ def main(args=None):
         signal.signal(number, lambda *_: stop.set())
     node = None
     try:
-        node = MockServoNode()
+        try:
+            node = MockServoNode()
+        except (ProblemError, BagError, ValueError, InvalidParameterValueException) as error:
+            print(f'mock_servo: invalid parameters: {error}', file=sys.stderr)
+            return 2
         executor = EventsExecutor()
         executor.add_node(node)
         while not stop.is_set():

@@ -39,6 +39,7 @@ import numpy as np
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 import rclpy
+from rclpy.exceptions import InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -53,7 +54,7 @@ from . import thread_policy
 from .cdr import encode_joint_trajectory
 from .core.planner import prepare_solvers
 from .core.planner_settings import DEFAULTS, DESCRIPTIONS, PlannerSettings, RANGES, READ_ONLY
-from .core.poses import PLATFORM_KEYS
+from .core.poses import PLATFORM_DESCRIPTIONS, PLATFORM_KEYS
 from .core.problem import Mode, ProblemError
 from .core.request import check_request, check_strokes, MotionState, plan_request
 from .core.stewart import check_reachable, KinematicsError
@@ -98,6 +99,9 @@ TRANSPORT_MARGIN = 0.005
 STREAM_STAMP_SLACK = 1.0
 #: A first waypoint this close to the servo's reported position (m) is taken as its start.
 SERVO_STATE_SNAP = 1e-6
+#: A servo state whose every velocity is below this share of its joint's velocity limit
+#: counts as at rest.
+REST_SHARE = 0.01
 #: How long after start-up (s) the first plan waits to discover the servo's joint-state
 #: publisher: DDS discovery on localhost takes up to 2-3 s, and 3 s was missed on a loaded
 #: machine.
@@ -256,12 +260,17 @@ class PlannerNode(Node):
         self.knot_publisher = self.create_publisher(JointTrajectory, '~/knot_trajectory',
                                                     LATCHED)
         self.diagnostics_publisher = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        # The latest of those statuses, latched: a client that published a request and
+        # listens only afterwards (`ros2 topic pub --once`, then `ros2 topic echo`) still
+        # learns what became of it.
+        self.status_publisher = self.create_publisher(DiagnosticStatus, '~/status', LATCHED)
         self.create_subscription(PoseArray, '~/waypoints', self._on_poses, 10)
         self.create_subscription(Path, '~/path', self._on_path, 10)
         self.create_subscription(PoseStamped, '~/pose_stream', self._on_stream_pose, 50)
         self._stream = None
         self.create_timer(0.01, self._check_stream_end)
         self._servo_state = None
+        self._servo_state_problem = None
         self._state_reader = None
         state_topic = self.get_parameter('state_topic').value
         if state_topic:
@@ -294,10 +303,17 @@ class PlannerNode(Node):
                                                                       to_value=high)]
             self.declare_parameter(name, default, descriptor)
         for key in PLATFORM_KEYS:
+            # Only the platform.* a parameter file gives are declared, read-only: one
+            # declared without a value makes rclpy answer nothing to a get_parameters
+            # call that names it, which is what `ros2 param dump` sends. A typed probe
+            # finds out whether the overrides have it.
+            name = f'platform.{key}'
             kind = Parameter.Type.DOUBLE_ARRAY if key in ARRAY_KEYS else Parameter.Type.DOUBLE
-            self.declare_parameter(f'platform.{key}', kind, ParameterDescriptor(
-                description='platform geometry (m, rad), see config/stewart_platform.yaml',
-                read_only=True))
+            given = self.declare_parameter(name, kind).value is not None
+            self.undeclare_parameter(name)
+            if given:
+                self.declare_parameter(name, kind, ParameterDescriptor(
+                    description=PLATFORM_DESCRIPTIONS[key], read_only=True))
 
     def _parameter_values(self, changes=()):
         values = {name: parameter.value for name, parameter in self._parameters.items()}
@@ -345,15 +361,28 @@ class PlannerNode(Node):
         """Keep the servo's latest joint positions and velocities, in our joint order."""
         message = deserialize_message(data, JointState)
         names = list(message.name)
-        try:
-            order = [names.index(n) for n in self.settings.joint_names]
-            positions = np.asarray(message.position, dtype=float)[order]
-            velocities = (np.asarray(message.velocity, dtype=float)[order]
-                          if len(message.velocity) == len(names) else np.zeros(len(order)))
-        except (ValueError, IndexError):
+        expected = self.settings.joint_names
+        missing = [n for n in expected if n not in names]
+        if missing or len(message.position) != len(names):
+            problem = (f'its joint names {names} lack {missing} (joint_names {list(expected)})'
+                       if missing else f'it has {len(message.position)} positions for '
+                                       f'{len(names)} names')
+            if problem != self._servo_state_problem:
+                self.get_logger().warning(f'servo state on {self._state_reader.state_topic} '
+                                          f'ignored: {problem}')
+            self._servo_state_problem = problem
             return
-        if np.all(np.isfinite(positions)) and np.all(np.isfinite(velocities)):
-            self._servo_state = MotionState(positions, velocities, np.zeros(len(order)))
+        order = [names.index(n) for n in expected]
+        positions = np.asarray(message.position, dtype=float)[order]
+        velocities = (np.asarray(message.velocity, dtype=float)[order]
+                      if len(message.velocity) == len(names) else np.zeros(len(order)))
+        if not (np.all(np.isfinite(positions)) and np.all(np.isfinite(velocities))):
+            return
+        # A real drive reports some velocity noise at rest: below REST_SHARE of the
+        # velocity limits the start counts as at rest.
+        if np.all(np.abs(velocities) <= REST_SHARE * self.settings.limits.velocity):
+            velocities = np.zeros(len(order))
+        self._servo_state = MotionState(positions, velocities, np.zeros(len(order)))
 
     def _on_stream_pose(self, message):
         """Add a pose to the stream and plan the horizon that ends at it."""
@@ -431,7 +460,11 @@ class PlannerNode(Node):
         self._submit(_Request(waypoints, duration, 'joint_waypoints', times=times))
 
     async def _on_replan(self, request, response):
-        """Plan the last request again; answer when the worker has planned it."""
+        """
+        Plan the last valid request again; answer when the worker has planned it.
+
+        Valid: planned, feasible or not, where a request refused with a reason is not.
+        """
         with self._condition:
             last = self._last_request
         if last is None:
@@ -444,7 +477,9 @@ class PlannerNode(Node):
         # Run on the executor when the worker sets the result, so that it wakes up and
         # resumes this coroutine.
         future.add_done_callback(lambda _: self.destroy_timer(timeout))
-        self._submit(_Request(last.waypoints, last.duration, 'replan', future, last.cycle,
+        # With the current parameters: a PoseArray's poses are an instruction cycle apart.
+        cycle = self.settings.instruction_cycle if last.source == 'waypoints' else last.cycle
+        self._submit(_Request(last.waypoints, last.duration, 'replan', future, cycle,
                               last.times))
         response.success, response.message = await future
         return response
@@ -458,8 +493,6 @@ class PlannerNode(Node):
         with self._condition:
             superseded = self._pending
             self._pending = request
-            if not request.source.startswith('pose_stream'):
-                self._last_request = request
             self._condition.notify()
         if superseded is not None and superseded.future is not None:
             superseded.future.set_result((False, 'superseded by a newer request'))
@@ -518,11 +551,14 @@ class PlannerNode(Node):
             stamp, start = self._takeover(settings, lead)
             if (start is None and self._running is None and self._state_reader is not None
                     and request.waypoints.shape[0] < 2):
+                ignored = self._servo_state_problem
                 raise ProblemError(
                     'waypoints: a single waypoint needs the current position, and no servo '
-                    f"state arrived on {self.get_parameter('state_topic').value} (none was "
-                    f'discovered within {STATE_DISCOVERY_TIME:g} s of start-up, or the one '
-                    'discovered publishes none yet); send the start as well')
+                    f"state arrived on {self.get_parameter('state_topic').value} " + (
+                        f'that could be used ({ignored})' if ignored else
+                        f'(none was discovered within {STATE_DISCOVERY_TIME:g} s of '
+                        'start-up, or the one discovered publishes none yet)')
+                    + '; send the start as well')
             if self._running is None and start is not None and np.allclose(
                     request.waypoints[0], start.positions, rtol=0, atol=SERVO_STATE_SNAP) and (
                     not np.any(start.velocities) and not np.any(start.accelerations)):
@@ -557,7 +593,7 @@ class PlannerNode(Node):
         problem = horizon_problem(request.waypoints,
                                   (window.arrivals_ns - stamp) / NANOSECONDS, 0.0, start,
                                   settings.stream, settings.limits, settings.servo_period,
-                                  settings.min_interval)
+                                  settings.min_interval, joint_names=settings.joint_names)
         if problem is None:
             newest = (window.arrivals_ns[-1] - stamp) / NANOSECONDS + settings.stream.delay
             raise ProblemError(f'pose_stream: no pose is due after the takeover (the newest '
@@ -601,6 +637,9 @@ class PlannerNode(Node):
         except ProblemError as error:
             self._report_rejected(str(error))
             return False, str(error)
+        if request.source in ('waypoints', 'path', 'joint_waypoints'):
+            with self._condition:
+                self._last_request = request
         if messages is KEEP_RUNNING:
             arrival = self._running.stamp_ns / NANOSECONDS + newest_time(self._running.plan)
             message = (f'pose_stream: catching up, the running plan reaches the stream '
@@ -618,7 +657,7 @@ class PlannerNode(Node):
         if self._state_reader is not None:
             self._state_reader.close()
             self._state_reader = None
-        ratios = result.peaks.ratios.max(axis=1)
+        ratios = result.peak_ratios
         summary = (f'T={result.execution_time:.6g} s, objective {result.objective:.6g}, '
                    f'peak ratios v {ratios[0]:.3f} a {ratios[1]:.3f} j {ratios[2]:.3f}')
         self.get_logger().info(
@@ -651,7 +690,7 @@ class PlannerNode(Node):
         return dense, knots
 
     def _publish_diagnostics(self, result):
-        ratios = result.peaks.ratios.max(axis=1)
+        ratios = result.peak_ratios
         values = {'status': result.status.value, 'mode': result.problem.mode.value,
                   'execution_time': result.execution_time, 'objective': result.objective,
                   'solve_time_s': result.solve_time_s, 'iterations': result.iterations,
@@ -679,6 +718,7 @@ class PlannerNode(Node):
         array = DiagnosticArray(status=[status])
         array.header.stamp = self.get_clock().now().to_msg()
         self.diagnostics_publisher.publish(array)
+        self.status_publisher.publish(status)
 
     def stop(self):
         with self._condition:
@@ -704,8 +744,8 @@ def main(args=None):
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except ProblemError as error:
-        print(f'planner: invalid parameters: {error}')
+    except (ProblemError, InvalidParameterValueException) as error:
+        print(f'planner: invalid parameters: {error}', file=sys.stderr)
         return 2
     finally:
         if node is not None:

@@ -150,6 +150,19 @@ def test_request_with_times_and_a_running_start_is_anchored_after_the_takeover()
         plan_request(settings, waypoints, start=start)
 
 
+def test_free_times_from_0_away_from_the_current_position_keep_their_t():
+    """A Path stamped 0, 1, 2 s whose first pose is not where the command is: T = 2 s."""
+    settings = PlannerSettings.from_parameters({
+        'joint_names': ['a', 'b'], 'limits.velocity': [1.0, 1.0],
+        'limits.acceleration': [8.0, 8.0], 'limits.jerk': [80.0, 80.0],
+        'instruction_cycle': 0.02, 'on_infeasible': 'extend_time'})
+    start = MotionState(np.zeros(2), np.zeros(2), np.zeros(2))
+    waypoints = np.array([[0.1, 0.0], [0.2, 0.1], [0.25, 0.2]])
+    result = plan_request(settings, waypoints, start=start, cycle=0.02, times=[0.0, 1.0, 2.0])
+    assert result.feasible, result.message
+    assert result.execution_time == pytest.approx(2.0)
+
+
 def test_infeasible_anchored_request_is_stretched_with_extend_time():
     settings = PlannerSettings.from_parameters({
         'joint_names': ['a'], 'limits.velocity': [1.0], 'limits.acceleration': [2.0],

@@ -147,3 +147,19 @@ def test_a_running_catch_up_is_kept_until_it_reaches_the_stream():
     assert not keeps_catching_up(running, 0.0, later, arrival + 1e-3)
     following = dataclasses.replace(later, message='fixed_time T=0.2 s')
     assert not keeps_catching_up(running, 0.0, following, CYCLE)
+
+
+def test_stream_messages_name_the_joints_and_the_parameters():
+    from jerk_planner.core.planner_settings import PlannerSettings
+    from jerk_planner.core.problem import ProblemError
+    points = smooth_stream()[:6]
+    stream = StreamSettings(CYCLE, 8, lead=0.05)
+    start = MotionState(points[0], np.zeros(2), np.zeros(2))
+    arrivals = np.arange(points.shape[0]) * CYCLE
+    problem = horizon_problem(points, arrivals, arrivals[-1] + stream.lead, start, stream,
+                              LIMITS, joint_names=('leg_1', 'leg_2'))
+    assert problem.joint_names == ('leg_1', 'leg_2')
+    with pytest.raises(ProblemError, match=r'^stream.lead_time: 0.1 s is more than '
+                                           r'stream.horizon - 1 = 2 instruction cycles'):
+        PlannerSettings.from_parameters({'instruction_cycle': 0.02, 'stream.horizon': 3,
+                                         'stream.lead_time': 0.1})

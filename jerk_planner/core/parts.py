@@ -47,6 +47,7 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 
 from . import full_space
+from .constraints import exact_peaks
 from .planner import Plan, plan, PlanStatus, proportional_intervals
 from .problem import Boundary, Mode, Problem, ProblemError
 from .sampling import sample, sampled_peaks, within_limits
@@ -183,7 +184,7 @@ def join_plans(problem: Problem, parts, started: float, provenance=None) -> Plan
     virtual = tuple(int(o + k) for o, p in zip(offsets, parts) for k in p.virtual_knots)
     samples = sample(spline, problem.servo_period)
     peaks = sampled_peaks(samples, problem.limits)
-    worst = peaks.ratios.max(axis=1)
+    worst = exact_peaks(spline, problem.limits).ratios.max(axis=1)
     status, message = PlanStatus.OK, (
         f'fixed_time T={spline.duration:g} s in {len(parts)} parts, peak ratios '
         f'v {worst[0]:.3f}, a {worst[1]:.3f}, j {worst[2]:.3f}')

@@ -171,6 +171,15 @@ class Plan:
         return float(np.max(np.abs(self.real_knot_times[:nominal.size] - nominal)))
 
     @property
+    def peak_ratios(self) -> np.ndarray:
+        """
+        Largest |v|, |a|, |j| of the spline over its limits, shape (3,): what messages say.
+
+        Exact between the samples, so at least the sampled ``peaks``, which verify it.
+        """
+        return exact_peaks(self.spline, self.problem.limits).ratios.max(axis=1)
+
+    @property
     def virtual_points(self) -> np.ndarray:
         """Positions of the virtual knots, shape (N, 2) (more columns for a plan in parts)."""
         return self.spline.positions[list(self.virtual_knots)].T

@@ -34,6 +34,25 @@ _SYMMETRIC_KEYS = ('base_radius', 'platform_radius', 'base_pair_separation',
                    'platform_pair_separation', 'home_height')
 _EXPLICIT_KEYS = ('base_anchors', 'platform_anchors', 'home_position')
 PLATFORM_KEYS = _SYMMETRIC_KEYS + _EXPLICIT_KEYS + ('stroke_min', 'stroke_max', 'max_condition')
+#: What every ``platform.*`` parameter is, with its unit (either the symmetric form or the
+#: explicit anchors, and the stroke range).
+PLATFORM_DESCRIPTIONS = {
+    'base_radius': 'symmetric form: radius of the base anchors, m',
+    'platform_radius': 'symmetric form: radius of the platform anchors, m',
+    'base_pair_separation': 'symmetric form: angle between the two base anchors of a pair, '
+                            'rad',
+    'platform_pair_separation': 'symmetric form: angle between the two platform anchors of '
+                                'a pair, rad',
+    'home_height': 'symmetric form: height of the platform frame above the base at home, m',
+    'base_anchors': 'explicit form: the 6 base anchors in the base frame, x y z each, m '
+                    '(18 numbers)',
+    'platform_anchors': 'explicit form: the 6 platform anchors in the platform frame, x y z '
+                        'each, m (18 numbers)',
+    'home_position': 'explicit form: position of the platform frame at home, x y z, m',
+    'stroke_min': 'shortest leg stroke from home, m (negative: shorter than at home)',
+    'stroke_max': 'longest leg stroke from home, m',
+    'max_condition': 'largest accepted condition number of the inverse Jacobian of a pose',
+}
 
 
 def normalise_quaternions(quaternions, tolerance=QUATERNION_NORM_TOLERANCE) -> np.ndarray:

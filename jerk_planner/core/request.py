@@ -180,7 +180,7 @@ def plan_request(settings, waypoints, requested_time=None, start: MotionState = 
         raise ProblemError('waypoints: need at least 2 via points (or 1 after the current '
                            'position)')
     if prepended and times is not None and times[0] <= 0 and settings.timing != 'anchored':
-        requested_time, times = float(times[-1]), None
+        requested_time, times, cycle = float(times[-1]), None, None
     if not prepended and times is not None and times[0] > 0:
         waypoints = np.vstack([waypoints[:1], waypoints])
         prepended = True

@@ -28,7 +28,7 @@ exponential), which makes the simulated 1 kHz exact however the host's timer jit
 The measured (actual) position is the load's.
 """
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 from scipy.linalg import expm
@@ -36,51 +36,43 @@ from scipy.linalg import expm
 from .problem import ProblemError
 
 
+def _parameter(default, description, bounds, adjustable=False):
+    """Declare a field with its description, range and whether it may change while running."""
+    return field(default=default, metadata={'description': description, 'range': bounds,
+                                            'adjustable': adjustable})
+
+
 @dataclass(frozen=True)
 class ActuatorParameters:
     """
     Parameters of one simulated leg, SI units.
 
-    Attributes
-    ----------
-    motor_mass : float
-        Motor-side equivalent mass, kg.
-    load_mass : float
-        Load-side mass per leg, kg.
-    stiffness : float
-        Transmission stiffness, N/m.
-    damping : float
-        Transmission damping, N s/m.
-    viscous_friction : float
-        Motor-side viscous friction b, N s/m (also the velocity feed-forward gain).
-    position_gain : float
-        Kp, N/m.
-    velocity_gain : float
-        Kd, N s/m.
-    force_limit : float
-        Motor force saturation, N.
-    velocity_limit : float
-        Motor speed saturation, m/s.
-
+    Each field's metadata holds its description with its unit, its range, and whether it
+    may change while the servo runs (the controller's gains and saturations; the plant's
+    masses, stiffness, damping and friction are fixed once discretised).
     """
 
-    motor_mass: float = 20.0
-    load_mass: float = 30.0
-    stiffness: float = 3.0e5
-    damping: float = 190.0
-    viscous_friction: float = 50.0
-    position_gain: float = 2.0e5
-    velocity_gain: float = 4.4e3
-    force_limit: float = 4000.0
-    velocity_limit: float = 0.5
+    motor_mass: float = _parameter(20.0, 'motor-side equivalent mass, kg', (1e-3, 1e5))
+    load_mass: float = _parameter(30.0, 'load-side mass per leg, kg', (1e-3, 1e5))
+    stiffness: float = _parameter(3.0e5, 'transmission stiffness, N/m', (1.0, 1e10))
+    damping: float = _parameter(190.0, 'transmission damping, N s/m', (1e-6, 1e7))
+    viscous_friction: float = _parameter(
+        50.0, 'motor-side viscous friction b, N s/m (also the velocity feed-forward gain)',
+        (1e-6, 1e7))
+    position_gain: float = _parameter(2.0e5, 'position gain Kp, N/m', (1e-3, 1e10), True)
+    velocity_gain: float = _parameter(4.4e3, 'velocity gain Kd, N s/m', (1e-3, 1e8), True)
+    force_limit: float = _parameter(4000.0, 'motor force saturation, N', (1e-3, 1e7), True)
+    velocity_limit: float = _parameter(0.5, 'motor speed saturation, m/s', (1e-4, 100.0),
+                                       True)
 
     def __post_init__(self):
         for item in fields(self):
             value = getattr(self, item.name)
+            low, high = item.metadata['range']
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
-                    np.isfinite(value) and value > 0):
-                raise ProblemError(f'actuator.{item.name}: must be a positive number, '
-                                   f'got {value!r}')
+                    np.isfinite(value) and low <= value <= high):
+                raise ProblemError(f'actuator.{item.name}: must be a number from {low:g} to '
+                                   f'{high:g}, got {value!r}')
 
     @property
     def resonance_hz(self) -> float:

@@ -130,13 +130,14 @@ def end_state(points, index, cycle, limits: Limits, final: bool):
 
 def horizon_problem(points, arrivals, takeover, start: MotionState,
                     stream: StreamSettings, limits: Limits, servo_period=0.001,
-                    min_interval=0.001, final=False) -> Problem | None:
+                    min_interval=0.001, final=False, joint_names=()) -> Problem | None:
     """
     Build the anchored problem of the plan that takes over at ``takeover``.
 
     ``points`` are the stream's latest points, shape (k, N), and ``arrivals`` their arrival
     times (s, the clock of ``takeover``); each is due ``delay`` after its arrival. The
     newest point ends the plan. None when no point is due late enough after the takeover.
+    ``joint_names`` name the joints in its messages.
     """
     index = points.shape[0] - 1
     due = np.asarray(arrivals, dtype=float) + stream.delay - takeover
@@ -148,7 +149,7 @@ def horizon_problem(points, arrivals, takeover, start: MotionState,
     times = np.concatenate([[0.0], np.round(due[ahead] / servo_period) * servo_period])
     boundary = Boundary(start.velocities, start.accelerations, velocity, acceleration)
     return Problem(waypoints, limits, boundary=boundary, min_interval=min_interval,
-                   servo_period=servo_period,
+                   servo_period=servo_period, joint_names=joint_names,
                    anchoring=Anchoring(times, stream.retiming_tolerance))
 
 
