@@ -24,7 +24,9 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <exec_depend>python3-threadpoolctl</exec_depend>
+  <!-- casadi, mcap, mcap-ros2-support, rosbags and threadpoolctl have no rosdep keys that
+       this package relies on: README, "On a machine with ROS 2 installed", installs them
+       with pip. -->
 
   <test_depend>ament_copyright</test_depend>
   <test_depend>ament_flake8</test_depend>

@@ -108,6 +108,11 @@ def _dump(parameters, node_name, path):
 def test_a_parameter_dump_restarts_the_same_planner(tmp_path):
     with _graph(tmp_path) as (node, spin, _):
         first = _all_parameters(node, spin, '/jerk_planner')
+        # Its helper node (what the servo does, until the first plan) is hidden from
+        # `ros2 node list`, which leaves out names with a leading underscore.
+        assert wait_until(lambda: '_jerk_planner_servo_state' in node.get_node_names(),
+                          WAIT, spin)
+        assert 'jerk_planner_servo_state' not in node.get_node_names()
     assert first['platform.stroke_max'] == 0.1 and first['instruction_cycle'] == 0.02
     assert all(value is not None for value in first.values())
     dump = _dump(first, '/jerk_planner', tmp_path / 'dump.yaml')
