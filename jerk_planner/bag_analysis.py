@@ -13,7 +13,12 @@
 # limitations under the License.
 
 """
-``jerk-planner analyze``: a servo bag's tracking error, command peaks and pose error.
+``jerk-planner analyze``: a bag's tracking error, command peaks and pose error.
+
+Two kinds of bag: the mock servo's own (commanded, actual and error at every servo
+period), and a real platform's, recorded with ``ros2 bag record -s mcap
+/jerk_planner/joint_trajectory /joint_states``: the planner's plans and the drives'
+``sensor_msgs/JointState`` at their own rate, matched in time by :mod:`.core.feedback`.
 
 Reads with mcap_ros2 (not with the writer's encoder), front to back, so a bag whose
 writer was killed is analysed up to its last flushed chunk, with a warning.
@@ -27,6 +32,8 @@ import sys
 import numpy as np
 
 from .bag import BagError, read_messages
+from .core.execution import SampledTrajectory
+from .core.feedback import FeedbackRun, GAP_PERIODS, match_feedback
 from .core.problem import Limits
 from .core.tracking import tracking_report, TrackingReport
 from .report import table
@@ -35,6 +42,9 @@ COMMANDED = '/mock_servo/commanded'
 ACTUAL = '/mock_servo/actual'
 ERROR = '/mock_servo/tracking_error'
 REQUIRED = (COMMANDED, ACTUAL)
+#: A real platform's bag: the planner's command and the drives' feedback (defaults).
+COMMAND_TOPIC = '/jerk_planner/joint_trajectory'
+FEEDBACK_TOPIC = '/joint_states'
 
 
 @dataclass(frozen=True)
@@ -50,10 +60,20 @@ class Run:
     recorded_errors: np.ndarray
     limits: Limits | None
     truncated: bool
+    feedback: FeedbackRun | None = None
 
 
-def _stamp_ns(message):
-    return message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec
+def _feedback_summary(run) -> dict:
+    feedback = run.feedback
+    return {'samples_used': int(feedback.times.size), 'samples_total': feedback.samples_total,
+            'rate_hz': 1.0 / feedback.feedback_period if feedback.feedback_period else 0.0,
+            'gaps': [{'start_s': start, 'length_s': length} for start, length in feedback.gaps]}
+
+
+def _stamp_ns(message, field=None):
+    """Return a message's header stamp (or its ``field``, a Time or Duration) in ns."""
+    stamp = message.header.stamp if field is None else getattr(message, field)
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
 def load_run(path) -> Run:
@@ -76,6 +96,69 @@ def load_run(path) -> Run:
                np.array([m.position for m in actual[:count]]),
                np.array([m.position for m in errors[:count]]) if errors else np.zeros((0,)),
                _recorded_limits(contents.topics.get('/diagnostics', [])), contents.truncated)
+
+
+def load_feedback_run(path, command_topic=COMMAND_TOPIC, feedback_topic=FEEDBACK_TOPIC,
+                      use_receive_time=False, limits=None) -> Run:
+    """
+    Read a platform's bag: plans on ``command_topic``, JointState on ``feedback_topic``.
+
+    Feedback stamps are the messages' header stamps, or with ``use_receive_time`` the
+    times the bag received them (for drivers that leave the stamps at zero). The limits
+    are the ones recorded on ``/diagnostics`` when it was recorded, else ``limits``.
+    """
+    contents = read_messages(path, (command_topic, feedback_topic, '/diagnostics'))
+    missing = [t for t in (command_topic, feedback_topic) if not contents.topics.get(t)]
+    if missing:
+        raise BagError(f'{contents.path}: no messages on {", ".join(missing)} (name the '
+                       'topics with --command-topic and --feedback-topic)')
+    plans = [_plan(message) for _, message in contents.topics[command_topic]]
+    plans = sorted((p for p in plans if p is not None), key=lambda p: p.stamp_ns)
+    if not plans:
+        raise BagError(f'{contents.path}: no plan on {command_topic} has positions, '
+                       'velocities and accelerations on every point')
+    names = plans[0].names
+    plans = [p for p in plans if p.names == names]
+    feedback = contents.topics[feedback_topic]
+    stamps = np.array([log_time if use_receive_time else _stamp_ns(m)
+                       for log_time, m in feedback], dtype=np.int64)
+    if not use_receive_time and np.all(stamps == 0):
+        raise BagError(f'{contents.path}: every {feedback_topic} header stamp is 0; '
+                       'use --use-receive-time')
+    sizes = {len(m.position) for _, m in feedback}
+    if len(sizes) != 1:
+        raise BagError(f'{contents.path}: {feedback_topic} messages have '
+                       f'{sorted(sizes)} positions')
+    try:
+        matched = match_feedback(plans, names, stamps, list(feedback[0][1].name),
+                                 np.array([m.position for _, m in feedback]))
+    except ValueError as error:
+        raise BagError(f'{contents.path}: {error}') from None
+    recorded = _recorded_limits(contents.topics.get('/diagnostics', []))
+    return Run(contents.path, names, matched.times, matched.commanded_positions,
+               matched.commanded_velocities, matched.actual_positions, np.zeros((0,)),
+               recorded or limits, contents.truncated, matched)
+
+
+def _plan(message):
+    """
+    Return a recorded plan as a SampledTrajectory at its own point spacing, or None.
+
+    None without two points, or without positions, velocities and accelerations for every
+    joint on every point.
+    """
+    points, count = message.points, len(message.joint_names)
+    if len(points) < 2 or any(len(getattr(p, field)) != count for p in points
+                              for field in ('positions', 'velocities', 'accelerations')):
+        return None
+    period_ns = _stamp_ns(points[1], 'time_from_start') - _stamp_ns(points[0],
+                                                                    'time_from_start')
+    if period_ns <= 0:
+        return None
+    fields = (np.array([getattr(p, field) for p in points], dtype=float)
+              for field in ('positions', 'velocities', 'accelerations'))
+    return SampledTrajectory(_stamp_ns(message), tuple(message.joint_names), *fields,
+                             period_ns)
 
 
 def _recorded_limits(diagnostics):
@@ -108,6 +191,8 @@ class Analysis:
         if report.ratios is not None:
             data['peak_ratios'] = {k: report.ratios[i].tolist()
                                    for i, k in enumerate(('velocity', 'acceleration', 'jerk'))}
+        if self.run.feedback is not None:
+            data['feedback'] = _feedback_summary(self.run)
         if report.pose is not None:
             pose = report.pose
             data['pose_error'] = {'rotation_max_deg': pose.rotation_max_deg.tolist(),
@@ -134,6 +219,16 @@ class Analysis:
         report = self.report
         lines = [f'{self.run.path}: {report.times.size} samples, {report.times[-1]:.3f} s'
                  + (' (TRUNCATED: writer did not finish)' if self.run.truncated else '')]
+        if self.run.feedback is not None:
+            summary = _feedback_summary(self.run)
+            gaps = ', '.join(f'{g["length_s"] * 1e3:.1f} ms at {g["start_s"]:.3f} s'
+                             for g in summary['gaps']) or 'none'
+            lines.append(f'feedback: {summary["samples_used"]} of {summary["samples_total"]} '
+                         f'samples used (after the first plan starts), at '
+                         f'{summary["rate_hz"]:.1f} Hz; gaps over {GAP_PERIODS} periods: '
+                         f'{gaps}' + ('' if self.run.limits is not None else
+                                      '; no limits (record /diagnostics or give '
+                                      '--params-file)'))
         lines.append(table(['joint', 'err max [mm]', 'err mean [mm]', 'err RMS [mm]',
                             'peak |v| m/s', 'peak |a| m/s²', 'peak |j| m/s³',
                             '∫j² [m²/s⁵]'], self.rows()))
@@ -148,16 +243,28 @@ class Analysis:
         return '\n'.join(lines)
 
 
-def analyze_bag(path, geometry=None) -> Analysis:
-    """Load a servo bag and compute its :class:`TrackingReport`."""
-    run = load_run(path)
+def is_servo_bag(path) -> bool:
+    """Whether a bag holds the mock servo's own log (else: a platform's command + feedback)."""
+    return bool(read_messages(path, (COMMANDED,)).topics.get(COMMANDED))
+
+
+def analyze_bag(path, geometry=None, feedback=None) -> Analysis:
+    """
+    Load a bag and compute its :class:`TrackingReport`.
+
+    A mock servo bag unless ``feedback`` is given: then a platform's bag, read by
+    :func:`load_feedback_run` with those keyword arguments.
+    """
+    run = load_run(path) if feedback is None else load_feedback_run(path, **feedback)
     if run.truncated:
         print(f'warning: {run.path} ends early (its writer was killed?); analysing the '
               f'{run.times.size} samples up to the last complete chunk', file=sys.stderr)
     use_geometry = geometry if len(run.joint_names) == 6 else None
+    command = None if run.feedback is None else (run.feedback.command_times,
+                                                 run.feedback.command_velocities)
     return Analysis(run, tracking_report(run.joint_names, run.times, run.commanded_positions,
                                          run.commanded_velocities, run.actual_positions,
-                                         run.limits, use_geometry))
+                                         run.limits, use_geometry, command))
 
 
 def comparison_text(first: Analysis, second: Analysis) -> str:

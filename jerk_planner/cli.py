@@ -24,6 +24,7 @@ import numpy as np
 
 from . import thread_policy
 from .bag import BagError
+from .bag_analysis import COMMAND_TOPIC, FEEDBACK_TOPIC
 from .core import paper_cases
 from .core.planner import plan as plan_problem, prepare_solvers
 from .core.poses import load_platform, load_pose_problem
@@ -131,11 +132,33 @@ def command_recover(args):
 
 
 def command_analyze(args):
-    from .bag_analysis import analyze_bag, comparison_text, dump_json
+    """
+    Analyse a mock servo bag, or a platform's command + feedback bag (README, "Analysis").
+
+    A bag without the mock servo's topics, or any of the feedback options, is read as a
+    platform's: the planner's JointTrajectory and the drives' JointState.
+    """
+    from .bag_analysis import analyze_bag, comparison_text, dump_json, is_servo_bag
+    from .core.planner_settings import PlannerSettings
+    from .core.poses import ros_parameters
+    from .core.problem_file import read_yaml
     geometry = load_platform(args.platform)
-    analyses = [analyze_bag(args.bag, geometry)]
+    limits = None
+    if args.params_file:
+        limits = PlannerSettings.from_parameters(ros_parameters(read_yaml(
+            args.params_file))).limits
+    chosen = (args.command_topic, args.feedback_topic, args.use_receive_time, limits)
+
+    def analysis(bag):
+        if not any(chosen) and is_servo_bag(bag):
+            return analyze_bag(bag, geometry)
+        return analyze_bag(bag, geometry, feedback={
+            'command_topic': args.command_topic or COMMAND_TOPIC,
+            'feedback_topic': args.feedback_topic or FEEDBACK_TOPIC,
+            'use_receive_time': args.use_receive_time, 'limits': limits})
+    analyses = [analysis(args.bag)]
     if args.compare:
-        analyses.append(analyze_bag(args.compare, geometry))
+        analyses.append(analysis(args.compare))
     if args.plot:
         from .plotting import plot_analysis
         plot_analysis(analyses, args.plot)
@@ -242,13 +265,26 @@ def build_parser():
                         help='planner parameters, e.g. config/stewart_platform.yaml')
     replay.add_argument('--out', metavar='DIR', help='folder of the new bag')
     replay.set_defaults(run=command_replay)
-    analyze = commands.add_parser('analyze', help='tracking error and peaks of a servo bag')
+    analyze = commands.add_parser('analyze', help='tracking error and peaks of a servo bag, '
+                                  "or of a platform's command and feedback")
     analyze.add_argument('bag', help='bag directory or .mcap file')
     analyze.add_argument('--compare', metavar='BAG', help='a second bag, side by side')
     analyze.add_argument('--plot', metavar='PNG', help='write a multi-panel plot')
     analyze.add_argument('--json', action='store_true', help='print one JSON object')
     analyze.add_argument('--platform', default=str(config_path('stewart_platform.yaml')),
                          metavar='YAML', help='platform geometry for the pose error')
+    analyze.add_argument('--command-topic', metavar='TOPIC',
+                         help="a platform bag: the planner's trajectory_msgs/JointTrajectory "
+                              f'(default {COMMAND_TOPIC})')
+    analyze.add_argument('--feedback-topic', metavar='TOPIC',
+                         help="a platform bag: the drives' sensor_msgs/JointState "
+                              f'(default {FEEDBACK_TOPIC})')
+    analyze.add_argument('--use-receive-time', action='store_true',
+                         help='time the feedback by when the bag received it (drivers that '
+                              'leave header stamps at 0)')
+    analyze.add_argument('--params-file', metavar='YAML',
+                         help='planner parameters for the limits, when the bag has no '
+                              '/diagnostics with them')
     analyze.set_defaults(run=command_analyze)
     recover = commands.add_parser('recover', help='finalise the readable part of a bag whose '
                                   'writer was killed (for rosbags and ros2 bag)')

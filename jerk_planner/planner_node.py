@@ -178,6 +178,7 @@ class _StateReader:
         self.node = rclpy.create_node('_jerk_planner_servo_state', context=context)
         self.trajectory = None
         self.state_topic = state_topic
+        self.trajectory_topic = trajectory_topic
         if trajectory_topic:
             self.node.create_subscription(JointTrajectory, trajectory_topic,
                                           self._on_trajectory, LATCHED, raw=True)
@@ -215,11 +216,12 @@ class _StateReader:
         """
         taken = self.states_taken
         deadline = time.monotonic() + STATE_READ_TIME
-        while self.states_taken == taken or (self.trajectory is None and moving()):
+        while self.states_taken == taken or (self.trajectory is None and self.trajectory_topic
+                                             and moving()):
             now = time.monotonic()
             if self.discovered_at is None and self.node.count_publishers(self.state_topic):
                 self.discovered_at = now
-            if self.trajectory is None and moving():
+            if self.trajectory is None and self.trajectory_topic and moving():
                 give_up = max(deadline, self.waits_until)
             elif self.discovered_at is None:
                 give_up = self.waits_until
@@ -378,11 +380,22 @@ class PlannerNode(Node):
                       if len(message.velocity) == len(names) else np.zeros(len(order)))
         if not (np.all(np.isfinite(positions)) and np.all(np.isfinite(velocities))):
             return
-        # A real drive reports some velocity noise at rest: below REST_SHARE of the
-        # velocity limits the start counts as at rest.
-        if np.all(np.abs(velocities) <= REST_SHARE * self.settings.limits.velocity):
-            velocities = np.zeros(len(order))
         self._servo_state = MotionState(positions, velocities, np.zeros(len(order)))
+
+    def _measured_start(self, settings):
+        """
+        Return the servo's measured state as a start, or None.
+
+        Without the trajectory it executes (none published, or it has ended), this is all
+        there is; a real drive reports some velocity noise at rest, so below REST_SHARE
+        of the velocity limits the start counts as at rest.
+        """
+        state = self._servo_state
+        if state is None or np.any(np.abs(state.velocities)
+                                   > REST_SHARE * settings.limits.velocity):
+            return state
+        zeros = np.zeros_like(state.velocities)
+        return MotionState(state.positions, zeros, zeros)
 
     def _on_stream_pose(self, message):
         """Add a pose to the stream and plan the horizon that ends at it."""
@@ -530,7 +543,7 @@ class PlannerNode(Node):
             if executing is not None:
                 stamp, *state = executing
                 return stamp, MotionState(*state)
-            return earliest, self._servo_state
+            return earliest, self._measured_start(settings)
         period = int(round(settings.servo_period * NANOSECONDS))
         steps = -(-(now + int(lead * NANOSECONDS) - running.stamp_ns) // period)
         stamp = running.stamp_ns + max(steps, 0) * period

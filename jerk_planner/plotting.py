@@ -77,7 +77,7 @@ def plot_analysis(analyses, path) -> Path:
         axes[0].plot(run.times, run.commanded_positions * 1e3, style, linewidth=0.9)
         axes[0].plot(run.times, run.actual_positions * 1e3, ':', linewidth=0.9)
         axes[1].plot(run.times, report.errors * 1e3, style, linewidth=0.8)
-        axes[2].plot(run.times, report.jerks, style, linewidth=0.8)
+        axes[2].plot(report.jerk_times, report.jerks, style, linewidth=0.8)
         if report.pose is not None:
             axes[3].plot(run.times, report.pose.roll_error_deg, style, linewidth=0.9,
                          label=label)

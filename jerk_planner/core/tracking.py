@@ -71,6 +71,7 @@ class TrackingReport:
     pose: PoseError | None
     jerks: np.ndarray
     errors: np.ndarray
+    jerk_times: np.ndarray
 
 
 def command_derivatives(times, velocities):
@@ -96,7 +97,8 @@ def pose_error(geometry: StewartGeometry, commanded_strokes, actual_strokes) -> 
 
 
 def tracking_report(joint_names, times, commanded_positions, commanded_velocities,
-                    actual_positions, limits=None, geometry=None) -> TrackingReport:
+                    actual_positions, limits=None, geometry=None,
+                    command=None) -> TrackingReport:
     """
     Summarise a run.
 
@@ -112,6 +114,9 @@ def tracking_report(joint_names, times, commanded_positions, commanded_velocitie
         The limits the run was planned with.
     geometry : StewartGeometry, optional
         For the pose error (columns are the six legs' strokes).
+    command : (ndarray, ndarray), optional
+        The command's own times (s) and velocities when the samples are the feedback's
+        (another rate, jitter, gaps): its peaks and jerk come from these instead.
 
     Returns
     -------
@@ -120,12 +125,14 @@ def tracking_report(joint_names, times, commanded_positions, commanded_velocitie
     """
     errors = commanded_positions - actual_positions
     magnitude = np.abs(errors)
-    acceleration, jerk = command_derivatives(times, commanded_velocities)
+    command_times, command_velocities = command or (times, commanded_velocities)
+    acceleration, jerk = command_derivatives(command_times, command_velocities)
     peaks = np.stack([np.max(np.abs(x), axis=0)
-                      for x in (commanded_velocities, acceleration, jerk)])
+                      for x in (command_velocities, acceleration, jerk)])
     ratios = None if limits is None else peaks / limits.as_rows()
     pose = None if geometry is None else pose_error(geometry, commanded_positions,
                                                     actual_positions)
     return TrackingReport(tuple(joint_names), times, magnitude.max(axis=0),
                           magnitude.mean(axis=0), np.sqrt(np.mean(errors**2, axis=0)), peaks,
-                          ratios, np.trapezoid(jerk**2, times, axis=0), pose, jerk, errors)
+                          ratios, np.trapezoid(jerk**2, command_times, axis=0), pose, jerk,
+                          errors, command_times)
