@@ -37,7 +37,7 @@ from .core.problem import Limits, Mode, Problem
 from .core.problem_file import load_problem
 from .core.sampling import sampled_peaks
 from .core.sqp import SolverOptions
-from .report import table
+from .report import markdown_table, table
 from .resources import config_path
 
 
@@ -382,76 +382,126 @@ def message_rows(repeats: int):
              'speedup': baseline / ours, 'bytes': len(data)}]
 
 
+def _sections(args):
+    """Run every comparison; yield (title, headers, rows, data key, data) per table."""
+    rows = solver_rows(args.repeats)
+    yield ('Solver speed: the default (dense SQP up to 16 intervals at a fixed T, else IPOPT '
+           'in full space) and reduced SLSQP with exact gradients against SLSQP with finite '
+           'differences (same model); each time includes the verification on the 1 ms '
+           'samples',
+           ['problem', 'K', 'ours [ms]', 'reduced [ms]', 'FD [ms]', 'FD / ours',
+            'objective ours', 'objective reduced', 'objective FD', 'status ours / FD'],
+           [[r['problem'], r['via_points'], f"{r['ours_s'] * 1e3:.1f}",
+             f"{r['reduced_s'] * 1e3:.1f}", f"{r['finite_difference_s'] * 1e3:.1f}",
+             f"{r['speedup']:.1f}x", f"{r['ours_objective']:.9g}",
+             f"{r['reduced_objective']:.9g}", f"{r['finite_difference_objective']:.9g}",
+             f"{r['ours_status']} / {r['finite_difference_status']}"] for r in rows],
+           'solver', rows)
+    scale = scale_rows()
+    yield ('Long paths: the default solver (IPOPT in full space) against reduced SLSQP, same '
+           'problems (finite differences not run: over a minute beyond K = 30)',
+           ['problem', 'ours cold [s]', 'ours warm [s]', 'growth K^x', 'reduced [s]',
+            'reduced / ours cold', 'objective ours', 'relative difference', 'status'],
+           [[r['problem'], f"{r['ours_cold_s']:.3f}", f"{r['ours_warm_s']:.3f}",
+             f"{r['growth_exponent']:.2f}" if 'growth_exponent' in r else '-',
+             f"{r['reduced_s']:.2f}" if 'reduced_s' in r else r['note'],
+             f"{r['reduced_s'] / r['ours_cold_s']:.1f}x" if 'reduced_s' in r else '-',
+             f"{r['ours_objective']:.9g}",
+             f"{r['relative_difference']:.1e}" if 'reduced_s' in r else '-',
+             r['ours_status']] for r in scale],
+           'scale', scale)
+    quality = quality_rows()
+    yield ('Quality at the same execution time T (1 ms samples)',
+           ['problem', 'T [s]', 'method', '∫ jerk²', 'peak jerk / limit',
+            'limits held v / a / j', 'v, a = 0 at both ends'],
+           [[r['problem'], f"{r['T_s']:.3f}", r['method'], f"{r['jerk_integral']:.4g}",
+             f"{r['peak_jerk_ratio']:.3g}",
+             ' / '.join('yes' if h else 'NO' for h in r['limits_held'].values()),
+             'yes' if r['starts_and_ends_at_rest'] else 'NO (a jumps)'] for r in quality],
+           'quality', quality)
+    minimum = minimum_time_rows()
+    yield ('Minimum execution time under the limits',
+           ['problem', 'ours min_time [s]', 'Ruckig, stop at each [s]',
+            'TOPP-RA, v and a only [s]', 'TOPP-RA peak jerk / limit'],
+           [[r['problem'], f"{r['ours_s']:.4g} ({r['ours_status']})", f"{r['ruckig_s']:.4g}",
+             f"{r['toppra_s']:.4g}", f"{r['toppra_peak_jerk_ratio']:.3g}"] for r in minimum],
+           'minimum_time', minimum)
+    messages = message_rows(args.repeats)
+    yield ('Building and serializing a trajectory message',
+           ['message', 'numpy CDR [ms]', 'rclpy objects + serialize [ms]', 'ratio'],
+           [[r['message'], f"{r['ours_s'] * 1e3:.1f}", f"{r['rclpy_s'] * 1e3:.1f}",
+             f"{r['speedup']:.0f}x"] for r in messages],
+           'messages', messages)
+    latency = latency_rows(args.latency_requests)
+    yield ('Node latency: PoseArray published -> JointTrajectory received (DDS, localhost)',
+           ['timing', 'poses', 'requests', 'p50 [ms]', 'p99 [ms]', 'max [ms]'],
+           [[r['timing'], r['poses'], r['requests'], f"{r['p50_ms']:.1f}",
+             f"{r['p99_ms']:.1f}", f"{r['max_ms']:.1f}"] for r in latency],
+           'latency', latency)
+    streams = stream_rows(args.stream_runs)
+    yield ('Streaming in the node: a 2 deg roll, 80 PoseStamped at 20 ms, planner and servo '
+           'over DDS; share of the horizons published on time, per run',
+           ['stream.horizon [cycles]', 'lag [ms]', 'lead [ms]', 'published on time',
+            'lowest'],
+           [[r['horizon_cycles'], f"{r['lag_ms']:g}", f"{r['lead_ms']:g}",
+             ', '.join(f'{share:.2f}' for share in r['published_on_time']),
+             f"{min(r['published_on_time']):.2f}"] for r in streams],
+           'streams', streams)
+
+
+def machine() -> dict:
+    """Return what ran the bench: the date, CPU model and count, the solver libraries."""
+    import datetime
+    import os
+    import platform
+    import casadi
+    import scipy
+    model = next((line.split(':', 1)[1].strip()
+                  for line in Path('/proc/cpuinfo').read_text().splitlines()
+                  if line.startswith('model name')), platform.processor()) if Path(
+                      '/proc/cpuinfo').exists() else platform.processor()
+    return {'date': datetime.datetime.now(datetime.timezone.utc).strftime('%Y-%m-%d %H:%M UTC'),
+            'cpu': model, 'cores': os.cpu_count(), 'python': platform.python_version(),
+            'numpy': np.__version__, 'scipy': scipy.__version__, 'casadi': casadi.__version__}
+
+
+def benchmark_page(host: dict, sections) -> str:
+    """Return the docs page of one run: the machine, then every table."""
+    lines = ['# Benchmark', '',
+             f'Written by `make bench` on {host["date"]}: {host["cpu"]}, {host["cores"]} '
+             f'cores, Python {host["python"]}, numpy {host["numpy"]}, scipy '
+             f'{host["scipy"]}, casadi {host["casadi"]}; one BLAS thread. Times are medians '
+             'of repeated runs on a shared machine: read the ratios, not the absolute '
+             'values. Every row runs its baseline side by side in the same process; '
+             '`runs/bench.json` has every number.', '']
+    for title, headers, rows in sections:
+        lines += [f'## {title}', '', markdown_table(headers, rows), '']
+    return '\n'.join(lines)
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(prog='jerk-planner-bench', description=__doc__)
     parser.add_argument('--repeats', type=int, default=7)
     parser.add_argument('--out', default='runs/bench.json')
+    parser.add_argument('--page', default='docs/benchmark.md',
+                        help='the docs page this run writes')
     parser.add_argument('--latency-requests', type=int, default=200)
     parser.add_argument('--stream-runs', type=int, default=3)
     args = parser.parse_args(argv)
     thread_policy.apply()
-    rows = solver_rows(args.repeats)
-    print('Solver speed: default (dense SQP up to 16 intervals, else IPOPT in full space) and '
-          'reduced SLSQP with exact gradients vs SLSQP with finite differences (same model)')
-    print(table(['problem', 'K', 'ours [ms]', 'reduced [ms]', 'FD [ms]', 'FD / ours',
-                 'objective ours', 'objective reduced', 'objective FD', 'status ours / FD'],
-                [[r['problem'], r['via_points'], f"{r['ours_s'] * 1e3:.1f}",
-                  f"{r['reduced_s'] * 1e3:.1f}", f"{r['finite_difference_s'] * 1e3:.1f}",
-                  f"{r['speedup']:.1f}x", f"{r['ours_objective']:.9g}",
-                  f"{r['reduced_objective']:.9g}", f"{r['finite_difference_objective']:.9g}",
-                  f"{r['ours_status']} / {r['finite_difference_status']}"] for r in rows]))
-    scale = scale_rows()
-    print('\nLong paths: default solver (IPOPT in full space) vs reduced SLSQP, same problems '
-          '(finite differences not run: over a minute beyond K=30)')
-    print(table(['problem', 'ours cold [s]', 'ours warm [s]', 'growth K^x', 'reduced [s]',
-                 'reduced / ours cold', 'objective ours', 'relative difference', 'status'],
-                [[r['problem'], f"{r['ours_cold_s']:.3f}", f"{r['ours_warm_s']:.3f}",
-                  f"{r['growth_exponent']:.2f}" if 'growth_exponent' in r else '-',
-                  f"{r['reduced_s']:.2f}" if 'reduced_s' in r else r['note'],
-                  f"{r['reduced_s'] / r['ours_cold_s']:.1f}x" if 'reduced_s' in r else '-',
-                  f"{r['ours_objective']:.9g}",
-                  f"{r['relative_difference']:.1e}" if 'reduced_s' in r else '-',
-                  r['ours_status']] for r in scale]))
-    quality = quality_rows()
-    print('\nQuality at the same execution time T (1 ms samples)')
-    print(table(['problem', 'T [s]', 'method', '∫ jerk²', 'peak jerk / limit',
-                 'limits held v / a / j', 'v, a = 0 at both ends'],
-                [[r['problem'], f"{r['T_s']:.3f}", r['method'], f"{r['jerk_integral']:.4g}",
-                  f"{r['peak_jerk_ratio']:.3g}",
-                  ' / '.join('yes' if h else 'NO' for h in r['limits_held'].values()),
-                  'yes' if r['starts_and_ends_at_rest'] else 'NO (a jumps)']
-                 for r in quality]))
-    minimum = minimum_time_rows()
-    print('\nMinimum execution time under the limits')
-    print(table(['problem', 'ours min_time [s]', 'Ruckig, stop at each [s]',
-                 'TOPP-RA, v and a only [s]', 'TOPP-RA peak jerk / limit'],
-                [[r['problem'], f"{r['ours_s']:.4g} ({r['ours_status']})",
-                  f"{r['ruckig_s']:.4g}", f"{r['toppra_s']:.4g}",
-                  f"{r['toppra_peak_jerk_ratio']:.3g}"] for r in minimum]))
-    messages = message_rows(args.repeats)
-    print('\nBuilding and serializing a trajectory message')
-    print(table(['message', 'numpy CDR [ms]', 'rclpy objects + serialize [ms]', 'ratio'],
-                [[r['message'], f"{r['ours_s'] * 1e3:.1f}", f"{r['rclpy_s'] * 1e3:.1f}",
-                  f"{r['speedup']:.0f}x"] for r in messages]))
-    latency = latency_rows(args.latency_requests)
-    print('\nNode latency: PoseArray published -> JointTrajectory received (DDS, localhost)')
-    print(table(['timing', 'poses', 'requests', 'p50 [ms]', 'p99 [ms]', 'max [ms]'],
-                [[r['timing'], r['poses'], r['requests'], f"{r['p50_ms']:.1f}",
-                  f"{r['p99_ms']:.1f}", f"{r['max_ms']:.1f}"] for r in latency]))
-    streams = stream_rows(args.stream_runs)
-    print('\nStreaming in the node: a 2 deg roll, 80 PoseStamped at 20 ms, planner and servo '
-          'over DDS; share of horizons published on time, per run')
-    print(table(['stream.horizon [cycles]', 'lag [ms]', 'lead [ms]', 'published on time',
-                 'lowest'],
-                [[r['horizon_cycles'], f"{r['lag_ms']:g}", f"{r['lead_ms']:g}",
-                  ', '.join(f'{share:.2f}' for share in r['published_on_time']),
-                  f"{min(r['published_on_time']):.2f}"] for r in streams]))
+    host = machine()
+    data, tables = {'machine': host}, []
+    for title, headers, rows, key, values in _sections(args):
+        print(f'\n{title}\n{table(headers, rows)}', flush=True)
+        tables.append((title, headers, rows))
+        data[key] = values
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps({'solver': rows, 'scale': scale, 'quality': quality,
-                               'minimum_time': minimum, 'messages': messages,
-                               'latency': latency, 'streams': streams}, indent=2))
-    print(f'\nwrote {out}')
+    out.write_text(json.dumps(data, indent=2))
+    page = Path(args.page)
+    page.parent.mkdir(parents=True, exist_ok=True)
+    page.write_text(benchmark_page(host, tables))
+    print(f'\nwrote {out} and {page}')
     return 0
 
 

@@ -12,7 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Plain-text tables for terminal output."""
+"""Tables: plain text for the terminal, Markdown for the docs pages."""
 from __future__ import annotations
 
 
@@ -29,3 +29,10 @@ def table(headers, rows) -> str:
     lines = ['  '.join(c.ljust(w) for c, w in zip(row, widths)).rstrip() for row in cells]
     lines.insert(1, '  '.join('-' * w for w in widths))
     return '\n'.join(lines)
+
+
+def markdown_table(headers, rows) -> str:
+    """Return ``rows`` under ``headers`` as a Markdown (GitHub) table."""
+    def line(cells):
+        return '| ' + ' | '.join(_cell(c).replace('|', '\\|') for c in cells) + ' |'
+    return '\n'.join([line(headers), '|' + '---|' * len(headers)] + [line(r) for r in rows])

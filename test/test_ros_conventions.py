@@ -78,11 +78,20 @@ def _graph(tmp_path, planner=('--params-file', PARAMS), servo=None, domain=None)
 
 
 def _call(node, spin, service_type, name, request):
+    """
+    Call a service, again if no answer comes in 10 s.
+
+    A request sent as soon as the service is discovered can be lost while the server has
+    not yet discovered this client (seen under load).
+    """
     client = node.create_client(service_type, name)
     assert wait_until(client.service_is_ready, WAIT, spin), name
-    future = client.call_async(request)
-    assert wait_until(future.done, WAIT, spin), name
-    return future.result()
+    for _ in range(3):
+        future = client.call_async(request)
+        if wait_until(future.done, 10.0, spin):
+            return future.result()
+        client.remove_pending_request(future)
+    raise AssertionError(f'{name}: no answer to three calls')
 
 
 def _all_parameters(node, spin, target):
@@ -167,21 +176,35 @@ def _latched(node, topic, message_type):
     return received
 
 
+def _listen(node):
+    """Subscribe to the planner's messages on /diagnostics and to its latched plans."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from trajectory_msgs.msg import JointTrajectory
+    messages = []
+    node.create_subscription(DiagnosticArray, '/diagnostics', lambda m: messages.extend(
+        s.message for s in m.status), 10)
+    return messages, _latched(node, '/jerk_planner/joint_trajectory', JointTrajectory)
+
+
+def _publish_until_planned(spin, publisher, message, plans):
+    """Publish until a plan comes: the planner may not have discovered this publisher yet."""
+    assert wait_until(lambda: publisher.get_subscription_count() > 0, WAIT, spin)
+    for _ in range(10):
+        publisher.publish(message)
+        if wait_until(lambda: plans, 3.0, spin):
+            return
+    raise AssertionError(f'no plan for a request on {publisher.topic_name}')
+
+
 def test_a_request_published_once_is_answered_on_a_latched_status(tmp_path):
     """``ros2 topic pub --once``, then ``ros2 topic echo``: the answer is still there."""
     from diagnostic_msgs.msg import DiagnosticStatus
     from geometry_msgs.msg import PoseArray
-    from trajectory_msgs.msg import JointTrajectory
     positions, quaternions = poses_from_mapping(read_yaml(config_path('example_poses.yaml')))
     with _graph(tmp_path, planner=NO_SERVO) as (node, spin, _):
         publisher = node.create_publisher(PoseArray, '/jerk_planner/waypoints', 10)
-        plans = _latched(node, '/jerk_planner/joint_trajectory', JointTrajectory)
-        assert wait_until(lambda: publisher.get_subscription_count() > 0, WAIT, spin)
-        for _ in range(10):  # until the planner has discovered this publisher too
-            publisher.publish(pose_request(positions, quaternions))
-            if wait_until(lambda: plans, 3.0, spin):
-                break
-        assert plans
+        _, plans = _listen(node)
+        _publish_until_planned(spin, publisher, pose_request(positions, quaternions), plans)
         statuses = _latched(node, '/jerk_planner/status', DiagnosticStatus)
         assert wait_until(lambda: statuses, WAIT, spin), 'no status latched'
         assert statuses[-1].name == 'jerk_planner: plan'
@@ -213,22 +236,13 @@ def _set(node, spin, target, **values):
 
 
 def test_replan_takes_the_current_parameters_and_the_last_valid_request(tmp_path):
-    from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import PoseArray
-    from trajectory_msgs.msg import JointTrajectory
     positions, quaternions = poses_from_mapping(read_yaml(config_path('example_poses.yaml')))
     with _graph(tmp_path, planner=NO_SERVO) as (node, spin, _):
-        messages = []
-        node.create_subscription(DiagnosticArray, '/diagnostics', lambda m: messages.extend(
-            s.message for s in m.status), 10)
-        plans = _latched(node, '/jerk_planner/joint_trajectory', JointTrajectory)
+        messages, plans = _listen(node)
         publisher = node.create_publisher(PoseArray, '/jerk_planner/waypoints', 10)
-        assert wait_until(lambda: publisher.get_subscription_count() > 0, WAIT, spin)
-        for _ in range(10):
-            publisher.publish(pose_request(positions, quaternions))
-            if wait_until(lambda: plans, 3.0, spin):
-                break
-        assert plans and plans[-1].points[-1].time_from_start.sec == 0  # 0.08 s, extended
+        _publish_until_planned(spin, publisher, pose_request(positions, quaternions), plans)
+        assert plans[-1].points[-1].time_from_start.sec == 0  # 0.08 s, extended
         # A request refused only once planned: after the plan has ended, one pose where
         # the command already ends.
         last = plans[-1].points[-1].positions
@@ -279,13 +293,10 @@ def test_a_servo_started_after_a_plan_ended_does_not_execute_it(tmp_path):
     from trajectory_msgs.msg import JointTrajectory
     domain = _domain()
     with _graph(tmp_path, planner=NO_SERVO, domain=domain) as (node, spin, _):
-        plans = _latched(node, '/jerk_planner/joint_trajectory', JointTrajectory)
+        _, plans = _listen(node)
         publisher = node.create_publisher(JointTrajectory, '/jerk_planner/joint_waypoints', 10)
-        assert wait_until(lambda: publisher.get_subscription_count() > 0, WAIT, spin)
-        for _ in range(10):
-            publisher.publish(joint_request(NAMES, np.array([[0.0] * 6, [0.002] * 6]), 0.3))
-            if wait_until(lambda: plans, 3.0, spin):
-                break
+        _publish_until_planned(spin, publisher, joint_request(
+            NAMES, np.array([[0.0] * 6, [0.002] * 6]), 0.3), plans)
         end = (plans[-1].header.stamp.sec + 1) * 10**9 + plans[-1].header.stamp.nanosec
         clock = node.get_clock()
         assert wait_until(lambda: clock.now().nanoseconds > end, WAIT, spin)
@@ -309,19 +320,14 @@ def test_a_servo_started_after_a_plan_ended_does_not_execute_it(tmp_path):
 
 def test_a_real_drives_joint_states_name_the_mismatch_and_count_noise_as_rest(tmp_path):
     """A driver's JointState: other names are reported; velocity noise is not motion."""
-    from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import PoseArray
     from sensor_msgs.msg import JointState
-    from trajectory_msgs.msg import JointTrajectory
     geometry = load_platform(PARAMS)
     held = strokes(geometry, geometry.home_position, np.array([0, 0, 0, 1.0]))[0] + 0.001
     planner = ('--params-file', PARAMS, '-p', 'state_topic:=/drive/joint_states', '-p',
                "servo_trajectory_topic:=''")
     with _graph(tmp_path, planner=planner) as (node, spin, processes):
-        messages = []
-        node.create_subscription(DiagnosticArray, '/diagnostics', lambda m: messages.extend(
-            s.message for s in m.status), 10)
-        plans = _latched(node, '/jerk_planner/joint_trajectory', JointTrajectory)
+        messages, plans = _listen(node)
         states = node.create_publisher(JointState, '/drive/joint_states', 10)
         publisher = node.create_publisher(PoseArray, '/jerk_planner/waypoints', 10)
         home = pose_request(geometry.home_position[None, :], np.array([[0, 0, 0, 1.0]]))
