@@ -59,7 +59,10 @@ def smooth_problem(point_count: int, joint_count: int = 6, seed: int = 0,
     rng = np.random.default_rng(seed)
     waypoints = np.cumsum(rng.normal(scale=0.2, size=(point_count, joint_count)), axis=0)
     limits = Limits(*(np.full(joint_count, limit) for limit in limits))
-    problem = Problem(waypoints, limits, mode=Mode.MIN_TIME, boundary=boundary)
+    # A thousand via points at these limits take some 2300 s: beyond the default bound on
+    # T (and the 2.3 million samples it means), which this bench lifts on purpose.
+    problem = Problem(waypoints, limits, mode=Mode.MIN_TIME, boundary=boundary,
+                      max_execution_time=1e4)
     if minimum_time:
         duration = minimum_feasible_time(problem)
     else:

@@ -679,12 +679,13 @@ class PlannerNode(Node):
         return True, summary
 
     def _ends_at_rest_at(self, position) -> bool:
-        """Whether the running plan ends at ``position`` with zero velocity and acceleration."""
+        """Whether the running plan ends at ``position`` at rest (to SERVO_STATE_SNAP)."""
         if self._running is None:
             return False
         end = MotionState.of_plan(self._running.plan, np.inf)
         return bool(np.allclose(end.positions, position, rtol=0, atol=1e-12)
-                    and not np.any(end.velocities) and not np.any(end.accelerations))
+                    and np.allclose(end.velocities, 0, rtol=0, atol=SERVO_STATE_SNAP)
+                    and np.allclose(end.accelerations, 0, rtol=0, atol=SERVO_STATE_SNAP))
 
     def _messages(self, result, stamp, settings):
         """Serialize the servo-period and the knot JointTrajectory of a plan at ``stamp``."""
