@@ -17,6 +17,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 
 def _pyplot():
     import matplotlib
@@ -66,6 +68,15 @@ def plot_plan(plan, path, title: str = '', unit: str = 'unit') -> Path:
     return _save(plt, figure, path)
 
 
+def _broken_at_gaps(run, *series):
+    """Return the times and ``series`` with a NaN row at each feedback gap: no line across."""
+    if run.feedback is None or not run.feedback.gaps:
+        return (run.times, *series)
+    starts = [int(np.argmin(np.abs(run.times - start))) + 1 for start, _ in run.feedback.gaps]
+    return tuple(np.insert(np.asarray(values, dtype=float), starts, np.nan, axis=0)
+                 for values in (run.times, *series))
+
+
 def plot_analysis(analyses, path) -> Path:
     """Command and actual per actuator, tracking error, jerk and roll error over time."""
     plt = _pyplot()
@@ -74,13 +85,15 @@ def plot_analysis(analyses, path) -> Path:
         run, report = analysis.run, analysis.report
         style = '-' if index == 0 else '--'
         label = run.path.parent.name or run.path.name
-        axes[0].plot(run.times, run.commanded_positions * 1e3, style, linewidth=0.9)
-        axes[0].plot(run.times, run.actual_positions * 1e3, ':', linewidth=0.9)
-        axes[1].plot(run.times, report.errors * 1e3, style, linewidth=0.8)
+        roll = report.pose.roll_error_deg if report.pose is not None else run.times
+        times, commanded, actual, errors, roll = _broken_at_gaps(
+            run, run.commanded_positions, run.actual_positions, report.errors, roll)
+        axes[0].plot(times, commanded * 1e3, style, linewidth=0.9)
+        axes[0].plot(times, actual * 1e3, ':', linewidth=0.9)
+        axes[1].plot(times, errors * 1e3, style, linewidth=0.8)
         axes[2].plot(report.jerk_times, report.jerks, style, linewidth=0.8)
         if report.pose is not None:
-            axes[3].plot(run.times, report.pose.roll_error_deg, style, linewidth=0.9,
-                         label=label)
+            axes[3].plot(times, roll, style, linewidth=0.9, label=label)
     axes[0].set_ylabel('stroke, command (solid)\nand actual (dotted) [mm]')
     axes[1].set_ylabel('tracking error [mm]')
     axes[2].set_ylabel('command jerk [m/s³]')

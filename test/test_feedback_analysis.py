@@ -136,7 +136,10 @@ def test_a_platform_bag_gives_the_known_tracking_error_rate_and_gaps(tmp_path):
 
 def test_the_cli_reads_a_platform_bag_and_says_what_it_used(tmp_path, capsys):
     _write_bag(tmp_path / 'platform')
-    assert main(['analyze', str(tmp_path / 'platform'), '--params-file', str(PARAMS)]) == 0
+    plot = tmp_path / 'platform.png'
+    assert main(['analyze', str(tmp_path / 'platform'), '--params-file', str(PARAMS),
+                 '--plot', str(plot)]) == 0
+    assert plot.stat().st_size > 10_000
     out = capsys.readouterr().out
     assert re.search(r'feedback: \d+ of \d+ samples used .* at 50\d\.\d Hz; gaps over 3 '
                      r'periods: 2\d\.\d ms at 0\.\d+ s, 2\d\.\d ms at 0\.\d+ s', out), out
