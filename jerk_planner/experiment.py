@@ -26,8 +26,9 @@ parameters (``config/stewart_platform.yaml``):
 - ``anchored_0ms``, ``anchored_2ms``, ``anchored_5ms``: every via point within 0, 2 or 5 ms
   of its nominal time, except within ``FREE_ENDS`` of the start and end, where the
   reference's own velocity steps cannot be followed under the jerk limit;
-- ``streaming``: the receding-horizon planner of :mod:`~jerk_planner.core.streaming`, the
-  poses arriving one per cycle, the command lagging by ``STREAM`` ``horizon`` cycles.
+- ``streaming_3``, ``streaming_8``: the receding-horizon planner of
+  :mod:`~jerk_planner.core.streaming`, the poses arriving one per cycle, the command
+  lagging by 3 cycles (the node's default) or 8 (:data:`STREAMS`).
 
 All go through the same actuator model with its committed default parameters
 (:class:`~jerk_planner.core.servo_model.ActuatorParameters`, chosen before any comparison),
@@ -88,10 +89,13 @@ def reference_roll_error(geometry, analysis, amplitude_deg=10.0, frequency=0.5, 
 #: Seconds at each end of the reference where anchored plans keep free knot times.
 FREE_ENDS = 0.3
 #: The streaming planner's settings in the experiment.
-STREAM = StreamSettings(cycle=0.02, horizon=5, lead=0.01)
+#: The streaming planners: the node's default lag of 3 cycles, and 8, which leaves the
+#: start's velocity step more room.
+STREAMS = {f'streaming_{horizon}': StreamSettings(cycle=0.02, horizon=horizon, lead=0.01)
+           for horizon in (3, 8)}
 #: Planners in the order of the table.
 PLANNERS = ('cubic_spline', 'free_optimum', 'm_part', 'anchored_0ms', 'anchored_2ms',
-            'anchored_5ms', 'streaming')
+            'anchored_5ms', *STREAMS)
 #: The paper's figures for its two planners: max and mean roll error, deg.
 PAPER = {'m_part': (0.47, 0.11), 'cubic_spline': (0.64, 0.18)}
 
@@ -111,9 +115,11 @@ def _plans(settings, times, strokes):
         if not result.feasible:
             raise RuntimeError(f'{name}: {result.message}')
         candidates[name] = (result.samples, 0.0, result.max_retiming)
-    stream = run_stream(strokes, STREAM, settings.limits, period, settings.min_interval)
-    candidates['streaming'] = (stream.samples, stream.delay, None)
-    return candidates, stream
+    streams = {name: run_stream(strokes, stream, settings.limits, period,
+                                settings.min_interval) for name, stream in STREAMS.items()}
+    for name, stream in streams.items():
+        candidates[name] = (stream.samples, stream.delay, None)
+    return candidates, streams
 
 
 def run(out_dir, params=None) -> dict:
@@ -132,7 +138,7 @@ def run(out_dir, params=None) -> dict:
     times, positions, quaternions = roll_trajectory(geometry)
     strokes = check_reachable(geometry, positions, quaternions)
     period = settings.servo_period
-    candidates, stream = _plans(settings, times, strokes)
+    candidates, streams = _plans(settings, times, strokes)
     replaced = [name for name in candidates if remove_bag(out_dir / name)]
     if replaced:
         print(f'replacing the bags of an earlier experiment in {out_dir}', flush=True)
@@ -178,18 +184,20 @@ def run(out_dir, params=None) -> dict:
                   out_dir / 'experiment.png')
     summary = {name: {k: v for k, v in values.items() if k != 'analysis'}
                for name, values in results.items()}
-    iterations = np.array([result.iterations for result in stream.plans])
-    summary['streaming'].update(
-        solve_iterations_p50=float(np.median(iterations)),
-        solve_iterations_max=int(iterations.max()),
-        lead_ms=STREAM.lead * 1e3, plans=len(stream.plans), dropped=stream.dropped,
-        stalls=stream.stalls)
+    timing = {}
+    for name, stream in streams.items():
+        iterations = np.array([result.iterations for result in stream.plans])
+        summary[name].update(
+            solve_iterations_p50=float(np.median(iterations)),
+            solve_iterations_max=int(iterations.max()), horizon_cycles=STREAMS[name].horizon,
+            lead_ms=STREAMS[name].lead * 1e3, plans=len(stream.plans), dropped=stream.dropped,
+            stalls=stream.stalls)
+        timing[name] = {'solve_time_p50_ms': float(np.median(stream.solve_times) * 1e3),
+                        'solve_time_p99_ms': float(np.percentile(stream.solve_times, 99) * 1e3),
+                        'solve_time_max_ms': float(stream.solve_times.max() * 1e3)}
     summary['actuator'] = {k: getattr(actuator, k) for k in actuator.__dataclass_fields__}
     summary['actuator']['resonance_hz'] = actuator.resonance_hz
     (out_dir / 'summary.json').write_text(json.dumps(summary, indent=2))
-    timing = {'streaming_solve_time_p50_ms': float(np.median(stream.solve_times) * 1e3),
-              'streaming_solve_time_p99_ms': float(np.percentile(stream.solve_times, 99) * 1e3),
-              'streaming_solve_time_max_ms': float(stream.solve_times.max() * 1e3)}
     (out_dir / 'timing.json').write_text(json.dumps(timing, indent=2))
     summary['timing'] = timing
     summary['comparison'] = comparison_text(results['m_part']['analysis'],
@@ -238,13 +246,13 @@ def main(out_dir='runs/experiment') -> int:
     summary = run(out_dir)
     print("The paper's experiment: 10 deg sin(pi t) roll, 201 poses at 20 ms, servo 1 ms")
     print(summary_table(summary))
-    stream = summary['streaming']
-    timing = summary['timing']
-    print(f'\nstreaming: lag {stream["delay_s"] * 1e3:g} ms ({STREAM.horizon} cycles), solve '
-          f'p50 {timing["streaming_solve_time_p50_ms"]:.1f} ms, '
-          f'p99 {timing["streaming_solve_time_p99_ms"]:.1f} ms, '
-          f'max {timing["streaming_solve_time_max_ms"]:.0f} ms (lead {stream["lead_ms"]:g} ms), '
-          f'{stream["solve_iterations_p50"]:g} iterations p50; '
-          f'{stream["plans"]} plans, {stream["dropped"]} dropped, {stream["stalls"]} stalls')
+    for name in STREAMS:
+        stream, timing = summary[name], summary['timing'][name]
+        print(f'\n{name}: lag {stream["delay_s"] * 1e3:g} ms ({stream["horizon_cycles"]} '
+              f'cycles), solve p50 {timing["solve_time_p50_ms"]:.1f} ms, '
+              f'p99 {timing["solve_time_p99_ms"]:.1f} ms, '
+              f'max {timing["solve_time_max_ms"]:.0f} ms (lead {stream["lead_ms"]:g} ms), '
+              f'{stream["solve_iterations_p50"]:g} iterations p50; '
+              f'{stream["plans"]} plans, {stream["dropped"]} dropped, {stream["stalls"]} stalls')
     print(f'bags and plot: {out_dir}')
     return 0

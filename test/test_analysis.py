@@ -152,7 +152,7 @@ def test_paper_experiment(tmp_path):
     cubic = summary['cubic_spline']
     assert cubic['peak_jerk_ratio'] > 10
     for name in ('free_optimum', 'm_part', 'anchored_0ms', 'anchored_2ms', 'anchored_5ms',
-                 'streaming'):
+                 'streaming_3', 'streaming_8'):
         optimal = summary[name]
         assert optimal['peak_jerk_ratio'] <= 1.0 + 1e-9, name
         assert optimal['jerk_integral'] < cubic['jerk_integral'] / 10, name
@@ -161,10 +161,15 @@ def test_paper_experiment(tmp_path):
     anchored = summary['anchored_0ms']
     assert anchored['reference_roll_error_middle_max_deg'] < 0.1
     assert summary['free_optimum']['reference_roll_error_middle_max_deg'] > 1
-    streaming = summary['streaming']
-    assert streaming['delay_s'] == pytest.approx(0.1)
-    assert streaming['stalls'] == 0 and streaming['dropped'] == 0
-    assert streaming['delayed_reference_roll_error_mean_deg'] < 0.5
+    for name, delay in (('streaming_3', 0.06), ('streaming_8', 0.16)):
+        streaming = summary[name]
+        assert streaming['delay_s'] == pytest.approx(delay)
+        assert streaming['stalls'] == 0 and streaming['dropped'] == 0
+    # With 8 cycles the stream follows the reference delayed by its lag within 0.5 deg
+    # and 0.05 deg on average; with 3 the start's velocity step costs more.
+    assert summary['streaming_8']['delayed_reference_roll_error_max_deg'] < 0.5
+    assert summary['streaming_8']['delayed_reference_roll_error_mean_deg'] < 0.05
+    assert summary['streaming_3']['delayed_reference_roll_error_mean_deg'] < 0.5
     assert (tmp_path / 'experiment.png').stat().st_size > 20_000
     assert json.loads((tmp_path / 'summary.json').read_text())['actuator']['resonance_hz'] > 20
 

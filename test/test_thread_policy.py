@@ -31,14 +31,15 @@ from jerk_planner.core.poses import load_platform, roll_trajectory, ros_paramete
 from jerk_planner.core.problem_file import read_yaml
 from jerk_planner.core.stewart import check_reachable
 from jerk_planner.core.streaming import run_stream
-from jerk_planner.experiment import STREAM
+from jerk_planner.experiment import STREAMS
 from jerk_planner.resources import config_path
 params = config_path('stewart_platform.yaml')
 settings = PlannerSettings.from_parameters(ros_parameters(read_yaml(params)))
 geometry = load_platform(params)
 _, positions, quaternions = roll_trajectory(geometry)
 strokes = check_reachable(geometry, positions, quaternions)[:8]
-run = run_stream(strokes, STREAM, settings.limits, settings.servo_period, settings.min_interval)
+run = run_stream(strokes, STREAMS['streaming_3'], settings.limits, settings.servo_period,
+                 settings.min_interval)
 assert set(thread_policy.thread_counts().values()) == {1}, thread_policy.thread_counts()
 print(hashlib.sha256(run.samples.positions.tobytes()).hexdigest())
 """
