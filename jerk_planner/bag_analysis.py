@@ -32,11 +32,11 @@ import sys
 import numpy as np
 
 from .bag import BagError, read_messages
-from .core.execution import SampledTrajectory
 from .core.feedback import FeedbackRun, GAP_PERIODS, match_feedback
 from .core.problem import Limits
 from .core.tracking import tracking_report, TrackingReport
 from .report import table
+from .trajectory_messages import sampled_trajectory, time_nanoseconds
 
 COMMANDED = '/mock_servo/commanded'
 ACTUAL = '/mock_servo/actual'
@@ -70,12 +70,6 @@ def _feedback_summary(run) -> dict:
             'gaps': [{'start_s': start, 'length_s': length} for start, length in feedback.gaps]}
 
 
-def _stamp_ns(message, field=None):
-    """Return a message's header stamp (or its ``field``, a Time or Duration) in ns."""
-    stamp = message.header.stamp if field is None else getattr(message, field)
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
-
-
 def load_run(path) -> Run:
     """Read a servo bag; BagError naming what is missing if it is not one."""
     contents = read_messages(path, (COMMANDED, ACTUAL, ERROR, '/diagnostics'))
@@ -87,7 +81,8 @@ def load_run(path) -> Run:
     actual = [m for _, m in contents.topics[ACTUAL]]
     errors = [m for _, m in contents.topics.get(ERROR, [])]
     count = min(len(commanded), len(actual))
-    stamps = np.array([_stamp_ns(m) for m in commanded[:count]], dtype=np.int64)
+    stamps = np.array([time_nanoseconds(m.header.stamp) for m in commanded[:count]],
+                      dtype=np.int64)
     times = (stamps - stamps[0]) * 1e-9
     names = tuple(commanded[0].name)
     return Run(contents.path, names, times,
@@ -120,7 +115,7 @@ def load_feedback_run(path, command_topic=COMMAND_TOPIC, feedback_topic=FEEDBACK
     names = plans[0].names
     plans = [p for p in plans if p.names == names]
     feedback = contents.topics[feedback_topic]
-    stamps = np.array([log_time if use_receive_time else _stamp_ns(m)
+    stamps = np.array([log_time if use_receive_time else time_nanoseconds(m.header.stamp)
                        for log_time, m in feedback], dtype=np.int64)
     if not use_receive_time and np.all(stamps == 0):
         raise BagError(f'{contents.path}: every {feedback_topic} header stamp is 0; '
@@ -141,24 +136,13 @@ def load_feedback_run(path, command_topic=COMMAND_TOPIC, feedback_topic=FEEDBACK
 
 
 def _plan(message):
-    """
-    Return a recorded plan as a SampledTrajectory at its own point spacing, or None.
-
-    None without two points, or without positions, velocities and accelerations for every
-    joint on every point.
-    """
-    points, count = message.points, len(message.joint_names)
-    if len(points) < 2 or any(len(getattr(p, field)) != count for p in points
-                              for field in ('positions', 'velocities', 'accelerations')):
+    """Return a recorded plan as a SampledTrajectory at its own point spacing, or None."""
+    points = message.points
+    if len(points) < 2:
         return None
-    period_ns = _stamp_ns(points[1], 'time_from_start') - _stamp_ns(points[0],
-                                                                    'time_from_start')
-    if period_ns <= 0:
-        return None
-    fields = (np.array([getattr(p, field) for p in points], dtype=float)
-              for field in ('positions', 'velocities', 'accelerations'))
-    return SampledTrajectory(_stamp_ns(message), tuple(message.joint_names), *fields,
-                             period_ns)
+    period_ns = (time_nanoseconds(points[1].time_from_start)
+                 - time_nanoseconds(points[0].time_from_start))
+    return sampled_trajectory(message, period_ns) if period_ns > 0 else None
 
 
 def _recorded_limits(diagnostics):

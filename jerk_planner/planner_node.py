@@ -56,7 +56,8 @@ from .core.planner import prepare_solvers
 from .core.planner_settings import DEFAULTS, DESCRIPTIONS, PlannerSettings, RANGES, READ_ONLY
 from .core.poses import PLATFORM_DESCRIPTIONS, PLATFORM_KEYS
 from .core.problem import Mode, ProblemError
-from .core.request import check_request, check_strokes, MotionState, plan_request
+from .core.request import (check_request, check_strokes, MotionState, NothingToPlan,
+                           plan_request)
 from .core.stewart import check_reachable, KinematicsError
 from .core.streaming import (horizon_problem, keeps_catching_up, newest_time, plan_horizon,
                              STREAM_OPTIONS, with_stop)
@@ -634,19 +635,20 @@ class PlannerNode(Node):
         try:
             if request.stream is not None:
                 result, stamp, messages = self._plan_stream(settings, request)
-            elif request.source == 'pose_stream stop' and self._ends_at_rest_at(
-                    request.waypoints[-1]):
-                self._send_diagnostics(diagnostic_status(
-                    'jerk_planner: plan', DiagnosticStatus.OK,
-                    'pose_stream: ended; the command already ends at its last pose, at rest',
-                    {'status': 'ok', 'source': request.source}))
-                return True, 'the stream ended at its last pose'
             elif request.source == 'pose_stream stop':
                 result, stamp, messages = self._plan_in_time(
                     replace(settings, mode=Mode.MIN_TIME, timing='free', part_size=0),
                     request)
             else:
                 result, stamp, messages = self._plan_in_time(settings, request)
+        except NothingToPlan as error:
+            if request.source != 'pose_stream stop':
+                self._report_rejected(str(error))
+                return False, str(error)
+            message = 'pose_stream: ended; the command is already at its last pose'
+            self._send_diagnostics(diagnostic_status('jerk_planner: plan', DiagnosticStatus.OK,
+                                                     message, {'status': 'ok'}))
+            return True, message
         except ProblemError as error:
             self._report_rejected(str(error))
             return False, str(error)
@@ -677,15 +679,6 @@ class PlannerNode(Node):
             f'published ({request.source}) {(time.monotonic() - request.received) * 1e3:.1f} ms '
             f'after the request arrived (solved in {result.solve_time_s * 1e3:.1f} ms): {summary}')
         return True, summary
-
-    def _ends_at_rest_at(self, position) -> bool:
-        """Whether the running plan ends at ``position`` at rest (to SERVO_STATE_SNAP)."""
-        if self._running is None:
-            return False
-        end = MotionState.of_plan(self._running.plan, np.inf)
-        return bool(np.allclose(end.positions, position, rtol=0, atol=1e-12)
-                    and np.allclose(end.velocities, 0, rtol=0, atol=SERVO_STATE_SNAP)
-                    and np.allclose(end.accelerations, 0, rtol=0, atol=SERVO_STATE_SNAP))
 
     def _messages(self, result, stamp, settings):
         """Serialize the servo-period and the knot JointTrajectory of a plan at ``stamp``."""

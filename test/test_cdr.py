@@ -16,7 +16,8 @@
 
 from jerk_planner.bag import TYPESTORE
 from jerk_planner.cdr import decode_joint_trajectory, encode_joint_trajectory
-from jerk_planner.messages import sampled_trajectory, sampled_trajectory_from_cdr
+from jerk_planner.messages import sampled_trajectory_from_cdr
+from jerk_planner.trajectory_messages import sampled_trajectory
 import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message

@@ -170,12 +170,13 @@ class Plan:
         nominal = self.problem.anchoring.nominal_times
         return float(np.max(np.abs(self.real_knot_times[:nominal.size] - nominal)))
 
-    @property
+    @functools.cached_property
     def peak_ratios(self) -> np.ndarray:
         """
         Largest |v|, |a|, |j| of the spline over its limits, shape (3,): what messages say.
 
-        Exact between the samples, so at least the sampled ``peaks``, which verify it.
+        Exact between the samples, so at least the sampled ``peaks``, which verify it;
+        computed once per plan.
         """
         return exact_peaks(self.spline, self.problem.limits).ratios.max(axis=1)
 

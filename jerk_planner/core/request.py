@@ -36,6 +36,10 @@ from .sqp import SolverOptions
 from .stewart import outside_stroke_range
 
 
+class NothingToPlan(ProblemError):
+    """The request's only waypoint is where the command already is (at the takeover)."""
+
+
 @dataclass(frozen=True)
 class MotionState:
     """Position, velocity and acceleration of every joint, shape (N,) each, SI."""
@@ -174,8 +178,8 @@ def plan_request(settings, waypoints, requested_time=None, start: MotionState = 
             waypoints = np.vstack([start.positions, waypoints])
             prepended = True
     if waypoints.shape[0] < 2 and start is not None:
-        raise ProblemError('waypoints: the only waypoint is where the command already is '
-                           '(a replan after the plan reached it): nothing to plan')
+        raise NothingToPlan('waypoints: the only waypoint is where the command already is '
+                            '(a replan after the plan reached it): nothing to plan')
     if waypoints.shape[0] < 2:
         raise ProblemError('waypoints: need at least 2 via points (or 1 after the current '
                            'position)')
