@@ -172,6 +172,29 @@ def command_analyze(args):
     return 0
 
 
+def command_record_requests(args):
+    """Write the node's own minimum-time problems (:mod:`.core.node_requests`) as files."""
+    import yaml
+    from .core.node_requests import roll_requests
+    from .core.planner_settings import PlannerSettings
+    from .core.poses import ros_parameters
+    from .core.problem_file import problem_to_mapping, read_yaml
+    settings = PlannerSettings.from_parameters(ros_parameters(read_yaml(args.params_file)))
+    if settings.platform is None:
+        raise CommandError(f'{args.params_file}: has no platform.* parameters to turn the '
+                           'roll poses into strokes')
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    problems = roll_requests(settings, args.count, args.seed)
+    for index, problem in enumerate(problems):
+        path = out / f'request_{index:03d}.yaml'
+        path.write_text(f'# jerk-planner record-requests --seed {args.seed}, request {index}\n'
+                        + yaml.safe_dump(problem_to_mapping(problem), sort_keys=False,
+                                         default_flow_style=None), encoding='utf-8')
+    print(f'wrote {len(problems)} problems to {out}')
+    return 0
+
+
 def _case_a_rows(report):
     rows = [['A', 'intervals h [s]', ', '.join(f'{h:g}' for h in paper_cases.CASE_A_INTERVALS),
              ', '.join(f'{h:.3f}' for h in report.ours.intervals)],
@@ -292,6 +315,14 @@ def build_parser():
     recover.add_argument('--out', metavar='DIR', help='folder of the new bag (default: '
                          '<bag>_recovered beside it)')
     recover.set_defaults(run=command_recover)
+    record = commands.add_parser('record-requests', help="write the planner node's own "
+                                 'minimum-time problems of a seeded roll session as files')
+    record.add_argument('--params-file', default=str(config_path('stewart_platform.yaml')),
+                        metavar='YAML', help='planner parameters with a platform')
+    record.add_argument('--count', type=int, default=200, help='requests (default 200)')
+    record.add_argument('--seed', type=int, default=0, help='random seed (default 0)')
+    record.add_argument('--out', required=True, metavar='DIR', help='folder for the files')
+    record.set_defaults(run=command_record_requests)
     return parser
 
 

@@ -712,14 +712,17 @@ def _solve_min_time(model, options):
     feasible = functools.cache(lambda: _feasible_start(model))
     if _uses_casadi(problem, options):
         scaled = _scaled_shape(model)
-        found = _minimum_time_in_full_space(model, scaled, options)
-        if found is None and not options.out_of_time:
-            # From a start that meets every limit IPOPT converged in 4 of the 6 cases where
-            # it had not from the scaled shape (30 start-in-motion requests of the node).
-            if feasible() is not None and not np.allclose(feasible(), scaled):
-                found = _minimum_time_in_full_space(model, feasible(), options)
-        if found is not None:
-            return found
+        # From a start that meets every limit IPOPT converged in 4 of the 6 cases where it
+        # had not from the scaled shape (30 start-in-motion requests of the node); from
+        # uniform intervals it solved one of the recorded node requests where both failed
+        # and SLSQP stayed at a feasible start 37x longer than the minimum.
+        for start in (lambda: scaled, feasible,
+                      lambda: np.full(scaled.size, scaled.sum() / scaled.size)):
+            if start() is None or options.out_of_time:
+                continue
+            found = _minimum_time_in_full_space(model, start(), options)
+            if found is not None:
+                return found
     if problem.boundary.is_at_rest:
         return _solve_min_time_at_rest(model, options)
     h0 = feasible()
@@ -796,10 +799,22 @@ def _on_servo_grid(model, intervals, options):
     return intervals
 
 
+def minimum_time_intervals(problem: Problem,
+                           options: SolverOptions = SolverOptions()) -> np.ndarray | None:
+    """
+    Return the intervals (s) of the shortest T found at which every limit holds.
+
+    A local minimum, before the planner stretches it onto the servo grid; None when no
+    feasible T was found.
+    """
+    h, _ = _solve_min_time(IntervalModel(problem), options)
+    return h
+
+
 def minimum_feasible_time(problem: Problem,
                           options: SolverOptions = SolverOptions()) -> float | None:
-    """Return the smallest total time (s) at which every limit holds (SLSQP, local)."""
-    h, _ = _solve_min_time(IntervalModel(problem), options)
+    """Return the smallest total time (s) found at which every limit holds (local)."""
+    h = minimum_time_intervals(problem, options)
     return None if h is None else float(h.sum())
 
 

@@ -120,6 +120,25 @@ def problem_from_mapping(data: dict, waypoints=None, joint_count=None) -> Proble
     return problem
 
 
+def problem_to_mapping(problem: Problem) -> dict:
+    """Return the problem-file mapping of a problem without anchoring (inverse of the above)."""
+    boundary = problem.boundary
+    data = {'joint_names': list(problem.joint_names),
+            'mode': problem.mode.value,
+            'waypoints': problem.waypoints.tolist(),
+            'limits': {kind: getattr(problem.limits, kind).tolist()
+                       for kind in ('velocity', 'acceleration', 'jerk')},
+            'boundary': {key: getattr(boundary, key).tolist() for key in _BOUNDARY_KEYS},
+            'min_interval': problem.min_interval,
+            'servo_period': problem.servo_period,
+            'max_execution_time': problem.max_execution_time}
+    if problem.execution_time is not None:
+        data['execution_time'] = problem.execution_time
+    if problem.mode is Mode.TIME_JERK:
+        data['weights'] = {'time': problem.weights.time, 'jerk': problem.weights.jerk}
+    return data
+
+
 def load_problem(path) -> Problem:
     """Read a problem file (README, "Problem files")."""
     return problem_from_mapping(read_yaml(path))

@@ -1,0 +1,86 @@
+# Copyright 2026 jerk_planner developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The recorded minimum-time problems of the planner node (test/data/node_requests)."""
+
+from pathlib import Path
+
+from jerk_planner.cli import main
+from jerk_planner.core.constraints import exact_peaks
+from jerk_planner.core.node_requests import roll_requests
+from jerk_planner.core.planner import minimum_time_intervals, plan, prepare_solvers
+from jerk_planner.core.planner_settings import PlannerSettings
+from jerk_planner.core.poses import ros_parameters
+from jerk_planner.core.problem import Mode
+from jerk_planner.core.problem_file import load_problem, read_yaml
+from jerk_planner.core.spline import solve_spline
+from jerk_planner.resources import config_path
+import numpy as np
+import pytest
+
+RECORDED = sorted((Path(__file__).parent / 'data' / 'node_requests').glob('request_*.yaml'))
+
+
+@pytest.fixture(scope='module')
+def recorded():
+    problems = [load_problem(path) for path in RECORDED]
+    prepare_solvers(6, sorted({p.interval_count for p in problems}))
+    return problems
+
+
+def test_the_recorded_set_is_the_nodes_moving_start_minimum_time_requests(recorded):
+    assert len(recorded) == 200
+    assert {p.mode for p in recorded} == {Mode.MIN_TIME}
+    assert {p.waypoints.shape[0] for p in recorded} == {4, 5, 6, 7}
+    moving = [p for p in recorded if np.any(p.boundary.start_velocity)]
+    assert len(moving) == 199 and not np.any(recorded[0].boundary.start_velocity)
+    assert all(not np.any(p.boundary.end_velocity) for p in recorded)
+
+
+def test_record_requests_writes_what_roll_requests_returns(tmp_path):
+    assert main(['record-requests', '--count', '3', '--seed', '5', '--out', str(tmp_path)]) == 0
+    settings = PlannerSettings.from_parameters(ros_parameters(read_yaml(
+        config_path('stewart_platform.yaml'))))
+    for path, problem in zip(sorted(tmp_path.glob('*.yaml')), roll_requests(settings, 3, 5)):
+        loaded = load_problem(path)
+        assert np.array_equal(loaded.waypoints, problem.waypoints)
+        assert np.array_equal(loaded.boundary.start_acceleration,
+                              problem.boundary.start_acceleration)
+
+
+def test_every_recorded_minimum_time_has_a_limit_active(recorded):
+    """A shorter T would break a limit: at the minimum one peak is at its limit."""
+    slack = []
+    for index, problem in enumerate(recorded):
+        intervals = minimum_time_intervals(problem)
+        assert intervals is not None, f'request {index}: no feasible T'
+        peaks = exact_peaks(solve_spline(problem.waypoints, intervals, problem.boundary),
+                            problem.limits)
+        assert peaks.ratios.max() <= 1.0, f'request {index}'
+        slack.append(1 - peaks.ratios.max())
+    worst = int(np.argmax(slack))
+    assert max(slack) < 1e-6, f'request {worst}: no limit within {max(slack):.3g} of active'
+
+
+def test_recorded_minimum_time_plans_hold_their_limits_on_the_servo_samples(recorded):
+    for problem in recorded[::10]:
+        result = plan(problem)
+        samples = result.samples
+        assert result.feasible and result.solver != 'start'
+        period = problem.servo_period
+        assert abs(result.execution_time / period - round(result.execution_time / period)) < 1e-6
+        for values, limit in ((samples.velocities, problem.limits.velocity),
+                              (samples.accelerations, problem.limits.acceleration),
+                              (samples.jerks, problem.limits.jerk)):
+            assert np.all(np.abs(values) <= limit * (1 + 1e-9))
