@@ -51,7 +51,7 @@ def roll_poses(geometry: StewartGeometry, start_deg: float, end_deg: float, coun
 
 
 def minimum_time_problem(settings: PlannerSettings, waypoints, start: MotionState) -> Problem:
-    """The minimum-time problem of a request taking over at ``start`` (as plan_request)."""
+    """Return the minimum-time problem of a request taking over at ``start``."""
     zeros = np.zeros(waypoints.shape[1])
     return Problem(np.vstack([start.positions, waypoints]), settings.limits,
                    mode=Mode.MIN_TIME,
@@ -77,8 +77,8 @@ def roll_requests(settings: PlannerSettings, count: int, seed: int = 0) -> list[
     problems = []
     for index in range(count):
         target = (-1) ** index * rng.uniform(*ROLL_RANGE_DEG)
-        waypoints = roll_poses(geometry, roll, target, int(rng.integers(POSE_COUNTS[0],
-                                                                         POSE_COUNTS[1] + 1)))
+        poses = int(rng.integers(POSE_COUNTS[0], POSE_COUNTS[1] + 1))
+        waypoints = roll_poses(geometry, roll, target, poses)
         roll = target
         problems.append(minimum_time_problem(settings, waypoints, start))
         running = plan_request(replace(settings, solver_time_budget=0.0), waypoints,
