@@ -31,8 +31,8 @@ import numpy as np
 
 from . import thread_policy
 from .core import full_space
-from .core.planner import (minimum_feasible_time, plan, proportional_intervals,
-                           scaled_feasible_time)
+from .core.planner import (minimum_feasible_time, minimum_time_from, plan,
+                           prepare_solvers, proportional_intervals, scaled_feasible_time)
 from .core.problem import Limits, Mode, Problem
 from .core.problem_file import load_problem
 from .core.sampling import sampled_peaks
@@ -211,6 +211,119 @@ def minimum_time_rows():
                      'toppra_s': toppra_time,
                      'toppra_peak_jerk_ratio': toppra['peak_jerk_ratio']})
     return rows
+
+
+#: The node's own minimum-time problems (``jerk-planner record-requests``), in the checkout.
+NODE_REQUESTS = Path(__file__).resolve().parent.parent / 'test' / 'data' / 'node_requests'
+#: Random interval shapes (besides the solver's own starts) of the multi-start reference.
+REFERENCE_STARTS = 12
+#: A fixed-time request at this multiple of the reference's minimum T.
+FIXED_TIME_FACTOR = 1.02
+FORMULATIONS = {'default': SolverOptions(), 'reduced': REDUCED}
+
+
+def reference_minimum_time(problem: Problem, seed: int = 0) -> np.ndarray:
+    """
+    The shortest verified T of many local solves: a slow reference, for the bench only.
+
+    IPOPT from the time-scaled proportional shape, uniform intervals and
+    :data:`REFERENCE_STARTS` random shapes (Dirichlet, T from 0.5 to 2 x the scaled one),
+    and the planner's own answer; returns the intervals (s) of the shortest.
+    """
+    rng = np.random.default_rng(seed)
+    count = problem.interval_count
+    shape = proportional_intervals(problem)
+    duration = scaled_feasible_time(problem, shape)
+    starts = [shape * duration, np.full(count, duration / count)]
+    starts += [rng.dirichlet(np.full(count, 2.0)) * duration * rng.uniform(0.5, 2.0)
+               for _ in range(REFERENCE_STARTS)]
+    found = [minimum_time_from(problem, start) for start in starts]
+    own = plan(problem)
+    if own.feasible:
+        found.append(own.spline.intervals)
+    return min((h for h in found if h is not None), key=np.sum)
+
+
+def reference_objective(problem: Problem, intervals) -> float:
+    """The lowest jerk integral of every formulation, from its own start and ``intervals``."""
+    objectives = [plan(problem, initial_intervals=start, options=SolverOptions(
+        formulation=formulation)) for formulation in ('dense_sqp', 'full_space', 'reduced')
+        for start in (None, intervals)]
+    return min(result.objective for result in objectives if result.feasible)
+
+
+@contextlib.contextmanager
+def _busy_cores():
+    """Run one CPU-bound process per core beside the block (a loaded machine)."""
+    import os
+    import subprocess
+    import sys
+    busy = [subprocess.Popen([sys.executable, '-c', 'while True: pass'])
+            for _ in range(os.cpu_count() or 1)]
+    try:
+        yield
+    finally:
+        for process in busy:
+            process.kill()
+            process.wait()
+
+
+def _timed(function):
+    started = time.perf_counter()
+    result = function()
+    return time.perf_counter() - started, result
+
+
+def node_request_rows(directory=NODE_REQUESTS, count=None):
+    """
+    The recorded node requests: min_time and fixed_time at 1.02 x the reference's T.
+
+    The default and the reduced formulation run side by side on every problem, on a quiet
+    machine and with one busy process per core; both are checked against the multi-start
+    reference (T within 0.1 % or one servo period; objective within 1e-6 relative).
+    """
+    paths = sorted(Path(directory).glob('request_*.yaml'))[:count]
+    problems = [load_problem(path) for path in paths]
+    prepare_solvers(problems[0].joint_count, sorted({p.interval_count for p in problems}))
+    references = [reference_minimum_time(problem) for problem in problems]
+    fixed = [dataclasses.replace(problem, mode=Mode.FIXED_TIME,
+                                 execution_time=FIXED_TIME_FACTOR * h.sum())
+             for problem, h in zip(problems, references)]
+    objectives = [reference_objective(problem, h) for problem, h in zip(fixed, references)]
+    rows = []
+    for load in ('quiet', 'loaded'):
+        with _busy_cores() if load == 'loaded' else contextlib.nullcontext():
+            for name, options in FORMULATIONS.items():
+                timed = [_timed(lambda: plan(problem, options=options)) for problem in problems]
+                timed_fixed = [_timed(lambda: plan(problem, options=options))
+                               for problem in fixed]
+                rows.append(_node_request_row(name, load, problems, references, objectives,
+                                              timed, timed_fixed))
+    return rows
+
+
+def _node_request_row(name, load, problems, references, objectives, timed, timed_fixed):
+    times = np.array([seconds for seconds, _ in timed]) * 1e3
+    fixed_times = np.array([seconds for seconds, _ in timed_fixed]) * 1e3
+    excess = np.array([result.execution_time - h.sum() if result.feasible else np.inf
+                       for (_, result), h in zip(timed, references)])
+    allowed = np.array([max(1e-3 * h.sum(), p.servo_period)
+                        for p, h in zip(problems, references)])
+    objective_gap = np.array([result.objective / reference - 1 if result.feasible else np.inf
+                              for (_, result), reference in zip(timed_fixed, objectives)])
+    worst = int(np.argmax(excess / np.array([h.sum() for h in references])))
+    return {'formulation': name, 'load': load, 'problems': len(problems),
+            'min_time_ms': _percentiles(times),
+            'min_time_at_reference': int(np.sum(excess <= allowed * (1 + 1e-9))),
+            'min_time_worst_ratio': float(timed[worst][1].execution_time
+                                          / references[worst].sum()),
+            'min_time_worst_request': worst,
+            'fixed_time_ms': _percentiles(fixed_times),
+            'fixed_time_at_reference': int(np.sum(objective_gap <= 1e-6))}
+
+
+def _percentiles(values):
+    return dict(zip(('p50', 'p99', 'max'), map(float, np.percentile(values, [50, 99, 100]))))
 
 
 #: Planner settings the latency is measured with: the paper's 20 ms instruction cycle (4
@@ -429,6 +542,20 @@ def _sections(args):
            [[r['problem'], f"{r['ours_s']:.4g} ({r['ours_status']})", f"{r['ruckig_s']:.4g}",
              f"{r['toppra_s']:.4g}", f"{r['toppra_peak_jerk_ratio']:.3g}"] for r in minimum],
            'minimum_time', minimum)
+    requests = node_request_rows(count=args.node_requests)
+    yield ("The node's own requests (test/data/node_requests: moving starts, reversals, "
+           'T near its minimum): min_time and fixed_time at 1.02 x the minimum, against a '
+           'multi-start reference; quiet and with one busy process per core',
+           ['formulation', 'load', 'min_time p50 / p99 / max [ms]', 'T at the reference',
+            'worst T / reference', 'fixed_time p50 / p99 / max [ms]',
+            'objective at the reference'],
+           [[r['formulation'], r['load'],
+             ' / '.join(f'{v:.1f}' for v in r['min_time_ms'].values()),
+             f"{r['min_time_at_reference']} of {r['problems']}",
+             f"{r['min_time_worst_ratio']:.2f} (request {r['min_time_worst_request']})",
+             ' / '.join(f'{v:.1f}' for v in r['fixed_time_ms'].values()),
+             f"{r['fixed_time_at_reference']} of {r['problems']}"] for r in requests],
+           'node_requests', requests)
     messages = message_rows(args.repeats)
     yield ('Building and serializing a trajectory message',
            ['message', 'numpy CDR [ms]', 'rclpy objects + serialize [ms]', 'ratio'],
@@ -490,6 +617,8 @@ def main(argv=None):
                         help='the docs page this run writes')
     parser.add_argument('--latency-requests', type=int, default=200)
     parser.add_argument('--stream-runs', type=int, default=3)
+    parser.add_argument('--node-requests', type=int, default=None,
+                        help='use the first N recorded node requests (default all)')
     args = parser.parse_args(argv)
     thread_policy.apply()
     host = machine()

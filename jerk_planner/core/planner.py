@@ -799,6 +799,21 @@ def _on_servo_grid(model, intervals, options):
     return intervals
 
 
+def minimum_time_from(problem: Problem, start, options: SolverOptions = SolverOptions()):
+    """
+    Return the minimum-time intervals (s) IPOPT finds from ``start`` (s), or None.
+
+    One local solve in full space, verified on the exact peaks: the building block of a
+    multi-start reference (None also without casadi).
+    """
+    if not full_space.available():
+        return None
+    found = _minimum_time_in_full_space(IntervalModel(problem),
+                                        np.maximum(np.asarray(start, dtype=float),
+                                                   problem.min_interval), options)
+    return None if found is None else found[0]
+
+
 def minimum_time_intervals(problem: Problem,
                            options: SolverOptions = SolverOptions()) -> np.ndarray | None:
     """
