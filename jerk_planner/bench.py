@@ -224,7 +224,7 @@ FORMULATIONS = {'default': SolverOptions(), 'reduced': REDUCED}
 
 def reference_minimum_time(problem: Problem, seed: int = 0) -> np.ndarray:
     """
-    The shortest verified T of many local solves: a slow reference, for the bench only.
+    Return the shortest verified T of many local solves (a slow reference, bench only).
 
     IPOPT from the time-scaled proportional shape, uniform intervals and
     :data:`REFERENCE_STARTS` random shapes (Dirichlet, T from 0.5 to 2 x the scaled one),
@@ -245,7 +245,7 @@ def reference_minimum_time(problem: Problem, seed: int = 0) -> np.ndarray:
 
 
 def reference_objective(problem: Problem, intervals) -> float:
-    """The lowest jerk integral of every formulation, from its own start and ``intervals``."""
+    """Return the lowest jerk integral of every formulation, from two starts each."""
     objectives = [plan(problem, initial_intervals=start, options=SolverOptions(
         formulation=formulation)) for formulation in ('dense_sqp', 'full_space', 'reduced')
         for start in (None, intervals)]
@@ -276,7 +276,7 @@ def _timed(function):
 
 def node_request_rows(directory=NODE_REQUESTS, count=None):
     """
-    The recorded node requests: min_time and fixed_time at 1.02 x the reference's T.
+    Time the recorded node requests: min_time, and fixed_time at 1.02 x the minimum T.
 
     The default and the reduced formulation run side by side on every problem, on a quiet
     machine and with one busy process per core; both are checked against the multi-start
