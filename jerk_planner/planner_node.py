@@ -58,6 +58,7 @@ from .core.poses import PLATFORM_DESCRIPTIONS, PLATFORM_KEYS
 from .core.problem import Mode, ProblemError
 from .core.request import (check_request, check_strokes, MotionState, NothingToPlan,
                            plan_request)
+from .core.sqp import Preempted, SolverOptions
 from .core.stewart import check_reachable, KinematicsError
 from .core.streaming import (horizon_problem, keeps_catching_up, newest_time, plan_horizon,
                              STREAM_OPTIONS, with_stop)
@@ -134,6 +135,10 @@ class _Request:
     times: np.ndarray | None = None
     stream: _StreamWindow | None = None
     received: float = field(default_factory=time.monotonic)
+    #: Set when a newer request arrives while this one is planned: its solver stops at
+    #: its next iteration and the newer one is planned (a stream horizon has its own
+    #: deadline, the takeover, and is not preempted).
+    preempted: threading.Event = field(default_factory=threading.Event)
 
 
 @dataclass
@@ -285,6 +290,7 @@ class PlannerNode(Node):
         self.create_service(Trigger, '~/replan', self._on_replan)
         self._condition = threading.Condition()
         self._pending = None
+        self._solving = None
         self._last_request = None
         self._running = None
         self._stopping = False
@@ -507,6 +513,8 @@ class PlannerNode(Node):
         with self._condition:
             superseded = self._pending
             self._pending = request
+            if self._solving is not None and self._solving.stream is None:
+                self._solving.preempted.set()
             self._condition.notify()
         if superseded is not None and superseded.future is not None:
             superseded.future.set_result((False, 'superseded by a newer request'))
@@ -519,11 +527,14 @@ class PlannerNode(Node):
                 if self._stopping:
                     return
                 request, self._pending = self._pending, None
+                self._solving = request
             try:
                 outcome = self._plan_and_publish(request)
             except Exception as error:  # a failed plan must never kill the node
                 self.get_logger().error(f'planning failed: {error!r}')
                 outcome = (False, f'planning failed: {error}')
+            with self._condition:
+                self._solving = None
             if request.future is not None:
                 request.future.set_result(outcome)
 
@@ -578,6 +589,7 @@ class PlannerNode(Node):
                     not np.any(start.velocities) and not np.any(start.accelerations)):
                 start = None
             result = plan_request(settings, request.waypoints, request.duration, start,
+                                  SolverOptions(preempted=request.preempted.is_set),
                                   cycle=request.cycle, times=request.times)
             if not result.feasible:
                 return result, stamp, None
@@ -641,6 +653,11 @@ class PlannerNode(Node):
                     request)
             else:
                 result, stamp, messages = self._plan_in_time(settings, request)
+        except Preempted:
+            self.get_logger().info(f'superseded while planning ({request.source}, '
+                                   f'{request.waypoints.shape[0]} waypoints): planning the '
+                                   'newer request')
+            return False, 'superseded by a newer request'
         except NothingToPlan as error:
             if request.source != 'pose_stream stop':
                 self._report_rejected(str(error))

@@ -14,7 +14,7 @@
 
 """The full-space IPOPT formulation solves the same problem as the reduced SLSQP (#6)."""
 from dataclasses import replace
-import time
+import itertools
 
 from jerk_planner import bench
 from jerk_planner.core import full_space
@@ -148,14 +148,15 @@ def test_past_its_deadline_the_start_is_returned_and_verified():
 
 
 def test_a_deadline_during_the_solve_stops_ipopt_and_is_not_kept():
-    """The cached solver stops at a deadline passed during its run, and only that run."""
+    """The cached solver stops once asked to during its run, and only that run."""
     problem = smooth_problem(100, 0.8)
     start = solve_spline(problem.waypoints,
                          proportional_intervals(problem, problem.execution_time),
                          problem.boundary)
     unlimited = full_space.solve_full_space(problem, start, SOLVER_MARGIN)
+    calls = itertools.count()
     stopped = full_space.solve_full_space(problem, start, SOLVER_MARGIN,
-                                          deadline=time.perf_counter() + 0.02)
+                                          should_stop=lambda: next(calls) >= 5)
     assert stopped.message == 'User_Requested_Stop' and not stopped.converged
     assert stopped.iterations < unlimited.iterations
     again = full_space.solve_full_space(problem, start, SOLVER_MARGIN)

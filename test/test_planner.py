@@ -181,6 +181,31 @@ def test_a_solver_deadline_returns_the_verified_iterate_or_says_it_stopped():
             assert stopped.message.endswith('(the solver stopped at its deadline)')
 
 
+@pytest.mark.parametrize('formulation', ['auto', 'reduced'])
+def test_a_preempted_plan_stops_at_its_next_iteration_and_raises(formulation):
+    """A newer request stops the solve in progress, also between the parts of a long path."""
+    from jerk_planner.core.parts import plan_in_parts
+    from jerk_planner.core.problem import Limits, Problem
+    from jerk_planner.core.sqp import Preempted, SolverOptions
+    waypoints = np.cumsum(np.random.default_rng(5).uniform(-0.05, 0.05, (41, 6)), axis=0)
+    limits = Limits(np.full(6, 0.385), np.full(6, 3.0), np.full(6, 40.0))
+    problem = Problem(waypoints, limits, execution_time=12.0)
+    checks = []
+
+    def preempted():
+        checks.append(None)
+        return len(checks) > 20
+
+    with pytest.raises(Preempted):
+        plan_in_parts(problem, 4, options=SolverOptions(preempted=preempted,
+                                                        formulation=formulation))
+    # Checked once an iteration: the checks after the first True are the few until the
+    # solver returns and plan() raises, not the rest of the ten parts.
+    assert 21 <= len(checks) <= 24
+    assert plan_in_parts(problem, 4, options=SolverOptions(
+        preempted=lambda: False, formulation=formulation)).feasible
+
+
 def test_an_infeasible_report_never_names_a_peak_worse_than_its_start():
     """The minimax far from any feasible point once ended at 1.8e7 x the jerk limit."""
     from jerk_planner.bench import smooth_problem

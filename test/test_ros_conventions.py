@@ -351,3 +351,36 @@ def test_a_real_drives_joint_states_name_the_mismatch_and_count_noise_as_rest(tm
         assert wait_until(lambda: plans, WAIT, spin)
     np.testing.assert_allclose(plans[-1].points[0].positions, held, atol=1e-12)
     np.testing.assert_allclose(plans[-1].points[0].velocities, 0.0, atol=1e-12)
+
+
+def _roll_poses(degrees):
+    """Return a PoseArray rolling about x at the home position, a pose per angle (deg)."""
+    from scipy.spatial.transform import Rotation
+    geometry = load_platform(PARAMS)
+    quaternions = Rotation.from_euler('x', np.radians(degrees)[:, None]).as_quat()
+    return pose_request(np.tile(geometry.home_position, (len(degrees), 1)), quaternions)
+
+
+def _duration(plan):
+    end = plan.points[-1].time_from_start
+    return end.sec + end.nanosec * 1e-9
+
+
+def test_a_newer_request_preempts_a_long_solve(tmp_path):
+    """2000 poses (planned in 498 parts, seconds), then 4: the 4 are planned at once."""
+    from geometry_msgs.msg import PoseArray
+    with _graph(tmp_path, planner=NO_SERVO) as (node, spin, _):
+        publisher = node.create_publisher(PoseArray, '/jerk_planner/waypoints', 10)
+        messages, plans = _listen(node)
+        _publish_until_planned(spin, publisher, _roll_poses(np.linspace(0.5, 2.0, 4)), plans)
+        publisher.publish(_roll_poses(3 * np.sin(np.linspace(0, 20 * np.pi, 2000))))
+        # Acknowledged when handed to the planning thread, which is waiting for it.
+        assert wait_until(lambda: 'accepted 2000 waypoints from waypoints' in messages,
+                          WAIT, spin), messages
+        publisher.publish(_roll_poses(np.linspace(1.5, 0.0, 4)))
+        assert wait_until(lambda: len(plans) >= 2, WAIT, spin), messages
+        # The long request's plan would be 40 s; it was stopped, never published.
+        assert _duration(plans[1]) < 2.0, messages
+        spin(1.0)
+        assert len(plans) == 2 and not any('40' in m.split(',')[0] for m in messages
+                                           if m.startswith('fixed_time')), messages

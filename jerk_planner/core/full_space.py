@@ -46,7 +46,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 import functools
 import importlib.util
-import time
 
 import numpy as np
 
@@ -280,13 +279,13 @@ def forget_solvers():
 
 
 def _deadline_callback(variable_count: int, row_count: int):
-    """Return an IPOPT iteration callback that stops the solve past its ``deadline``."""
+    """Return an IPOPT iteration callback that stops the solve once ``should_stop()``."""
     import casadi as ca
 
     class Deadline(ca.Callback):
         def __init__(self):
             ca.Callback.__init__(self)
-            self.deadline = None
+            self.should_stop = None
             self.construct('deadline', {})
 
         def get_n_in(self):
@@ -312,7 +311,7 @@ def _deadline_callback(variable_count: int, row_count: int):
             return ca.Sparsity(0, 0)
 
         def eval(self, arguments):  # noqa: A003 (casadi.Callback calls it by this name)
-            return [int(self.deadline is not None and time.perf_counter() > self.deadline)]
+            return [int(self.should_stop is not None and self.should_stop())]
 
     return Deadline()
 
@@ -357,7 +356,7 @@ def _state_bounds(problem: Problem, spline_margin: float):
 def solve_full_space(problem: Problem, start: KnotSpline, margin: float,
                      jerk_weight: float = 1.0, time_weight: float = 0.0,
                      max_iterations: int = 3000, tolerance: float = 1e-10,
-                     deadline: float | None = None) -> NlpResult:
+                     should_stop=None) -> NlpResult:
     """
     Minimise k_J * jerk integral + k_T * T subject to the limits (paper Eq. 13-19).
 
@@ -377,9 +376,10 @@ def solve_full_space(problem: Problem, start: KnotSpline, margin: float,
         the start.
     max_iterations, tolerance : int, float
         IPOPT's ``max_iter`` and ``tol``.
-    deadline : float or None
-        ``time.perf_counter()`` reading after which IPOPT stops at its current iterate
-        (``User_Requested_Stop``); a start already past it is returned at once.
+    should_stop : callable or None
+        Called at every IPOPT iteration; once it returns True (a deadline passed, a newer
+        request) IPOPT stops at its current iterate (``User_Requested_Stop``), and a solve
+        asked to stop before it starts returns its start at once.
 
     """
     duration = start.duration
@@ -396,10 +396,10 @@ def solve_full_space(problem: Problem, start: KnotSpline, margin: float,
     reference = max(jerk_weight * start_jerk + time_weight * duration, 1e-300)
     parameters = np.concatenate([scale, problem.limits.velocity, problem.limits.jerk,
                                  [duration, jerk_weight / reference, time_weight / reference]])
-    if deadline is not None and time.perf_counter() >= deadline:
+    if should_stop is not None and should_stop():
         return NlpResult(start.intervals, False, 0, 'stopped at the deadline')
     solver, stop = _solver(count, n, max_iterations, tolerance)
-    stop.deadline = deadline
+    stop.should_stop = should_stop
     scaled = scale[:, None]
     shrink = 1 - margin
     # Per interval: the spline equations, the jerk and velocity ratios, the time step.

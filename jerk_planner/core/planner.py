@@ -48,7 +48,7 @@ from .objective import jerk_integral, jerk_integral_gradient
 from .problem import LIMIT_NAMES, Mode, Problem, ProblemError
 from .sampling import sample, sampled_peaks, Samples, within_limits
 from .spline import KnotSpline
-from .sqp import IntervalModel, minimize_sqp, SolverOptions, SqpResult
+from .sqp import IntervalModel, minimize_sqp, Preempted, SolverOptions, SqpResult
 
 logger = logging.getLogger(__name__)
 
@@ -485,7 +485,7 @@ def _solve_in_casadi(model, h0, options, jerk_weight=1.0, time_weight=0.0):
     :data:`INFEASIBILITY_CHECK_MAX_INTERVALS` intervals.
     """
     problem = model.problem
-    if time_weight == 0 and _uses_dense_sqp(problem, options) and not options.out_of_time:
+    if time_weight == 0 and _uses_dense_sqp(problem, options) and not options.should_stop:
         dense = dense_sqp.solve_dense(problem, model.spline(h0), SOLVER_MARGIN,
                                       max_iterations=min(options.max_iterations,
                                                          dense_sqp.MAX_ITERATIONS))
@@ -496,17 +496,18 @@ def _solve_in_casadi(model, h0, options, jerk_weight=1.0, time_weight=0.0):
     def solve(intervals):
         return full_space.solve_full_space(
             problem, model.spline(intervals), SOLVER_MARGIN, jerk_weight, time_weight,
-            max_iterations=options.max_iterations, deadline=options.deadline)
+            max_iterations=options.max_iterations,
+            should_stop=lambda: options.should_stop)
 
     def value(intervals):
         return jerk_weight * jerk_integral(model.spline(intervals)) + time_weight * intervals.sum()
 
     result = solve(h0)
-    if result.message == full_space.ACCEPTABLE and not options.out_of_time:
+    if result.message == full_space.ACCEPTABLE and not options.should_stop:
         again = solve(result.intervals)
         if again.converged and value(again.intervals) <= value(result.intervals):
             result = again
-    if result.converged or result.message == full_space.STOPPED or options.out_of_time or (
+    if result.converged or result.message == full_space.STOPPED or options.should_stop or (
             result.message == full_space.INFEASIBLE and time_weight == 0
             and problem.interval_count > INFEASIBILITY_CHECK_MAX_INTERVALS):
         return result
@@ -718,7 +719,7 @@ def _solve_min_time(model, options):
         # and SLSQP stayed at a feasible start 37x longer than the minimum.
         for start in (lambda: scaled, feasible,
                       lambda: np.full(scaled.size, scaled.sum() / scaled.size)):
-            if start() is None or options.out_of_time:
+            if start() is None or options.should_stop:
                 continue
             found = _minimum_time_in_full_space(model, start(), options)
             if found is not None:
@@ -732,7 +733,7 @@ def _solve_min_time(model, options):
     for _ in range(MIN_TIME_RESTARTS + 1):
         h, result = _shortest_feasible_iterate(model, h0, options)
         iterations += result.iterations
-        if result.converged or h.sum() >= h0.sum() * (1 - 1e-9) or options.out_of_time:
+        if result.converged or h.sum() >= h0.sum() * (1 - 1e-9) or options.should_stop:
             break
         h0 = h
     return h, replace(result, iterations=iterations)
@@ -791,7 +792,7 @@ def _on_servo_grid(model, intervals, options):
         stretched = intervals * (duration / intervals.sum())
         if _exactly_feasible(model.spline(stretched), problem):
             return stretched
-        if options.out_of_time:
+        if options.should_stop:
             break
         solved = _solve_fixed_time(model, duration, stretched, options).x * duration
         if _usable(problem, solved) and _exactly_feasible(model.spline(solved), problem):
@@ -1009,11 +1010,14 @@ def plan(problem: Problem, initial_intervals=None,
         when the plan found is longer than ``problem.max_execution_time`` (a minimum time
         under tiny limits), whose samples are not made. Past the options' deadline, the
         best iterate so far, verified; if it is not feasible, the message says that the
-        deadline stopped the solver.
+        deadline stopped the solver. Raises :class:`.sqp.Preempted` once the options'
+        ``preempted()`` is True (the solver stopped at its next iteration).
 
     """
     result = _plan(problem, initial_intervals, options)
-    if options.out_of_time and not result.feasible:
+    if options.preempted is not None and options.preempted():
+        raise Preempted('superseded by a newer request')
+    if options.should_stop and not result.feasible:
         return replace(result,
                        message=f'{result.message} (the solver stopped at its deadline)')
     return result

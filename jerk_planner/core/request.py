@@ -299,7 +299,7 @@ def _extended(problem, settings, options, fastest):
     while True:
         retry = plan(replace(problem, execution_time=extended),
                      initial_intervals=fastest.spline.intervals, options=options)
-        if retry.feasible or extended > 4 * minimum or options.out_of_time:
+        if retry.feasible or extended > 4 * minimum or options.should_stop:
             break
         extended = _round_up(extended * 1.01, settings.servo_period)
     if extended == duration:

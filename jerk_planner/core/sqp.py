@@ -20,6 +20,7 @@ caches the spline per iterate and adapts callables to ``scipy.optimize.minimize`
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 import time
 
@@ -86,6 +87,10 @@ class SolverOptions:
         A ``time.perf_counter()`` reading after which every SLSQP run stops at its latest
         iterate (and a run that starts later returns its start at once); the planner then
         verifies that iterate like any other, so a late answer is never an unverified one.
+    preempted : callable or None
+        Returns True once the plan is no longer wanted (a newer request arrived): every
+        solver stops at its next iteration, as past the deadline, and
+        :func:`.planner.plan` raises :class:`Preempted` instead of returning a plan.
     formulation : str
         How a problem without anchoring is solved, in every mode: ``'reduced'`` (SLSQP
         over h, the rest of this module), ``'full_space'`` (IPOPT over h and the knot
@@ -104,6 +109,7 @@ class SolverOptions:
     diagnose_infeasible: bool = True
     deadline: float | None = None
     formulation: str = 'auto'
+    preempted: Callable[[], bool] | None = None
 
     def __post_init__(self):
         if self.formulation not in FORMULATIONS:
@@ -121,8 +127,14 @@ class SolverOptions:
         return replace(self, deadline=deadline)
 
     @property
-    def out_of_time(self) -> bool:
-        return self.deadline is not None and time.perf_counter() > self.deadline
+    def should_stop(self) -> bool:
+        """Whether the deadline has passed or the plan was preempted."""
+        return (self.deadline is not None and time.perf_counter() > self.deadline) or (
+            self.preempted is not None and self.preempted())
+
+
+class Preempted(Exception):
+    """A newer request preempted this plan (:attr:`SolverOptions.preempted`)."""
 
 
 @dataclass(frozen=True)
@@ -152,7 +164,7 @@ def minimize_sqp(objective, x0, lower_bounds, inequality=None, equality=None,
     latest = [np.asarray(x0, dtype=float)]
 
     def timed(x):
-        if options.out_of_time:
+        if options.should_stop:
             raise _OutOfTime
         latest[0] = np.array(x)
         return objective(x)

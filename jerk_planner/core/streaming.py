@@ -255,7 +255,7 @@ def plan_horizon(problem: Problem, options: SolverOptions = STREAM_OPTIONS) -> P
             return replace(caught_up, message=f'{caught_up.message} (anchored: {reason})')
     else:
         anchored = plan(problem, options=options)
-        if anchored.feasible or options.out_of_time:
+        if anchored.feasible or options.should_stop:
             return anchored
         reason = anchored.message
 
@@ -267,11 +267,11 @@ def plan_horizon(problem: Problem, options: SolverOptions = STREAM_OPTIONS) -> P
 
     free = plan(replace(problem, anchoring=replace(problem.anchoring, tolerance=np.inf)),
                 options=options)
-    if free.feasible or options.out_of_time:
+    if free.feasible or options.should_stop:
         return answer(free)
     late = replace(problem, mode=Mode.MIN_TIME, execution_time=None, anchoring=None)
     result = plan(late, options=options)
-    if not (result.feasible or problem.boundary.is_at_rest or options.out_of_time):
+    if not (result.feasible or problem.boundary.is_at_rest or options.should_stop):
         zeros = np.zeros(problem.joint_count)
         result = plan(replace(late, boundary=replace(
             late.boundary, end_velocity=zeros, end_acceleration=zeros)), options=options)
