@@ -39,6 +39,7 @@ import numpy as np
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 import rclpy
+from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.exceptions import InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -87,6 +88,12 @@ REPLAN_TIMEOUT = 60.0
 #: The planning thread holds the GIL for up to this long (s) before the executor's thread
 #: gets it; Python's default (5 ms) delayed message callbacks by tens of milliseconds.
 GIL_SWITCH_INTERVAL = 0.0005
+#: A newer request stops the solve in progress (not a stream horizon's: its takeover is its
+#: deadline) at once, unless that solve began by stopping another: then only once it has
+#: run this long, s. So at least every other solve ends, and a flood of requests faster
+#: than their solves (200 a second) still gets plans published, where with every solve
+#: stopped at once none was.
+PREEMPT_AFTER = 0.1
 #: A stream plan's solver stops this long (s) before its takeover, to leave time to publish.
 PUBLISH_MARGIN = 0.01
 #: What _plan_stream returns for messages when the running catch-up plan is kept.
@@ -135,10 +142,6 @@ class _Request:
     times: np.ndarray | None = None
     stream: _StreamWindow | None = None
     received: float = field(default_factory=time.monotonic)
-    #: Set when a newer request arrives while this one is planned: its solver stops at
-    #: its next iteration and the newer one is planned (a stream horizon has its own
-    #: deadline, the takeover, and is not preempted).
-    preempted: threading.Event = field(default_factory=threading.Event)
 
 
 @dataclass
@@ -287,10 +290,17 @@ class PlannerNode(Node):
                 self._on_servo_state, self.settings.joint_names,
                 int(round(self.settings.servo_period * NANOSECONDS)))
         self.create_subscription(JointTrajectory, '~/joint_waypoints', self._on_joints, 10)
-        self.create_service(Trigger, '~/replan', self._on_replan)
+        # Its own group: the call awaits the planning thread, and an async callback keeps
+        # its group busy until it returns, so in the node's default group every
+        # subscription, timer and parameter service waited for each replan's plan
+        # (GetParameters p99 357 ms under 200 requests a second with replans, 4.5 ms
+        # without replans).
+        self.create_service(Trigger, '~/replan', self._on_replan,
+                            callback_group=ReentrantCallbackGroup())
         self._condition = threading.Condition()
         self._pending = None
-        self._solving = None
+        self._solving_since = 0.0
+        self._protected = self._preempting = False
         self._last_request = None
         self._running = None
         self._stopping = False
@@ -513,8 +523,6 @@ class PlannerNode(Node):
         with self._condition:
             superseded = self._pending
             self._pending = request
-            if self._solving is not None and self._solving.stream is None:
-                self._solving.preempted.set()
             self._condition.notify()
         if superseded is not None and superseded.future is not None:
             superseded.future.set_result((False, 'superseded by a newer request'))
@@ -527,16 +535,24 @@ class PlannerNode(Node):
                 if self._stopping:
                     return
                 request, self._pending = self._pending, None
-                self._solving = request
+                self._solving_since = time.monotonic()
+                self._protected, self._preempting = self._preempting, False
             try:
                 outcome = self._plan_and_publish(request)
             except Exception as error:  # a failed plan must never kill the node
                 self.get_logger().error(f'planning failed: {error!r}')
                 outcome = (False, f'planning failed: {error}')
-            with self._condition:
-                self._solving = None
             if request.future is not None:
                 request.future.set_result(outcome)
+
+    def _preempted(self):
+        """Whether the solve in progress should stop (:data:`PREEMPT_AFTER`)."""
+        if self._stopping:
+            return True
+        if self._pending is None:
+            return False
+        running = time.monotonic() - self._solving_since
+        return not self._protected or running >= PREEMPT_AFTER
 
     def _takeover(self, settings, lead):
         """Start time of the new plan (ns) and the state it starts from (None: unknown)."""
@@ -589,7 +605,7 @@ class PlannerNode(Node):
                     not np.any(start.velocities) and not np.any(start.accelerations)):
                 start = None
             result = plan_request(settings, request.waypoints, request.duration, start,
-                                  SolverOptions(preempted=request.preempted.is_set),
+                                  SolverOptions(preempted=self._preempted),
                                   cycle=request.cycle, times=request.times)
             if not result.feasible:
                 return result, stamp, None
@@ -654,6 +670,7 @@ class PlannerNode(Node):
             else:
                 result, stamp, messages = self._plan_in_time(settings, request)
         except Preempted:
+            self._preempting = True
             self.get_logger().info(f'superseded while planning ({request.source}, '
                                    f'{request.waypoints.shape[0]} waypoints): planning the '
                                    'newer request')

@@ -384,3 +384,27 @@ def test_a_newer_request_preempts_a_long_solve(tmp_path):
         spin(1.0)
         assert len(plans) == 2 and not any('40' in m.split(',')[0] for m in messages
                                            if m.startswith('fixed_time')), messages
+
+
+def test_the_node_answers_while_a_replan_is_planned(tmp_path):
+    """A replan awaits its plan; meanwhile parameters and requests are still served."""
+    from geometry_msgs.msg import PoseArray
+    from rcl_interfaces.srv import GetParameters
+    from std_srvs.srv import Trigger
+    with _graph(tmp_path, planner=NO_SERVO) as (node, spin, _):
+        publisher = node.create_publisher(PoseArray, '/jerk_planner/waypoints', 10)
+        messages, plans = _listen(node)
+        # 400 poses: about a second to plan in parts, the replan as long.
+        _publish_until_planned(spin, publisher,
+                               _roll_poses(2 * np.sin(np.linspace(0, 4 * np.pi, 400))), plans)
+        replan = node.create_client(Trigger, '/jerk_planner/replan')
+        parameters = node.create_client(GetParameters, '/jerk_planner/get_parameters')
+        assert wait_until(lambda: replan.service_is_ready() and parameters.service_is_ready(),
+                          WAIT, spin)
+        replanned = replan.call_async(Trigger.Request())
+        assert wait_until(lambda: 'accepted 400 waypoints from replan' in messages, WAIT,
+                          spin), messages
+        answered = parameters.call_async(GetParameters.Request(names=['execution_time']))
+        assert wait_until(lambda: answered.done() or replanned.done(), WAIT, spin)
+        assert answered.done() and not replanned.done(), 'GetParameters waited for the replan'
+        assert wait_until(replanned.done, WAIT, spin) and replanned.result().success
