@@ -22,6 +22,7 @@ repeated runs (wall clock, shared machine: read the ratios, not the absolute val
 import argparse
 import contextlib
 import dataclasses
+import itertools
 import json
 from pathlib import Path
 import statistics
@@ -418,6 +419,108 @@ def _latency_rows(requests: int, arguments):
     return rows
 
 
+#: The load of the service rows: PoseArrays of 4 poses per second, and the period of the
+#: replan and the GetParameters calls, s.
+FLOOD_RATE = 200
+REPLAN_PERIOD = 0.1
+PARAMETER_PERIOD = 0.02
+
+
+def service_rows(seconds: float = 10.0):
+    """
+    Time the planner's services while it plans: replan and GetParameters round trips.
+
+    Two loads: for ``seconds`` / 3 a 2000-pose request being planned (in parts, about 5 s
+    of solving), with GetParameters every :data:`PARAMETER_PERIOD` s (a replan would
+    preempt it); then for ``seconds``, :data:`FLOOD_RATE` 4-pose requests a second, each
+    preempting the one being planned, with replan every :data:`REPLAN_PERIOD` s as well.
+    The client sends from timers and times answers in their done callbacks, so that it
+    does not load the two cores it shares with the planner by polling.
+    """
+    from geometry_msgs.msg import PoseArray
+    from rcl_interfaces.srv import GetParameters
+    from rclpy.executors import SingleThreadedExecutor
+    from scipy.spatial.transform import Rotation
+    from std_srvs.srv import Trigger
+    from trajectory_msgs.msg import JointTrajectory
+    from .core.poses import load_platform
+    from .demo import pose_request, send_until_acknowledged
+    from .launch import wait_until
+    from .planner_node import TRAJECTORY_QOS
+    geometry = load_platform(config_path('stewart_platform.yaml'))
+
+    def poses(degrees):
+        quaternions = Rotation.from_euler('x', np.radians(degrees)[:, None]).as_quat()
+        return pose_request(np.tile(geometry.home_position, (len(degrees), 1)), quaternions)
+
+    long_request = poses(3 * np.sin(np.linspace(0, 20 * np.pi, 2000)))
+    short_requests = [poses(np.linspace(0.5, 2.0, 4) * (-1) ** i) for i in range(2)]
+    rows = []
+    with _running_nodes(['-p', "state_topic:=''"]) as (client, _):
+        send_until_acknowledged(client, client.poses, short_requests[0], 30.0)
+        # A node of its own on its own executor: the demo client's subscriptions to every
+        # diagnostic and plan would queue the answers behind them.
+        node = client.rclpy.create_node('jerk_planner_bench_services')
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        published = []
+        node.create_subscription(JointTrajectory, '/jerk_planner/joint_trajectory',
+                                 published.append, TRAJECTORY_QOS, raw=True)
+        requests = node.create_publisher(PoseArray, '/jerk_planner/waypoints', 10)
+        services = {'replan': (node.create_client(Trigger, '/jerk_planner/replan'),
+                               Trigger.Request, REPLAN_PERIOD),
+                    'get_parameters': (node.create_client(
+                        GetParameters, '/jerk_planner/get_parameters'),
+                        lambda: GetParameters.Request(names=['execution_time']),
+                        PARAMETER_PERIOD)}
+        wait_until(lambda: all(c.service_is_ready() for c, _, _ in services.values())
+                   and requests.get_subscription_count() > 0, 30.0,
+                   lambda timeout: executor.spin_once(timeout_sec=timeout))
+        for load, flood in (('a 2000-pose request planning', False),
+                            (f'{FLOOD_RATE} requests/s', True)):
+            names = ('replan', 'get_parameters') if flood else ('get_parameters',)
+            times = {name: [] for name in names}
+            outstanding, planned, plans_before = [0], [0], len(published)
+            timers = []
+
+            def call(name):
+                service, request, _ = services[name]
+                sent = time.perf_counter()
+                outstanding[0] += 1
+
+                def done(future):
+                    times[name].append(time.perf_counter() - sent)
+                    planned[0] += name == 'replan' and future.result().success
+                    outstanding[0] -= 1
+                service.call_async(request()).add_done_callback(done)
+
+            for name in names:
+                timers.append(node.create_timer(services[name][2],
+                                                lambda name=name: call(name)))
+            if flood:
+                count = itertools.count()
+                timers.append(node.create_timer(1 / FLOOD_RATE, lambda: requests.publish(
+                    short_requests[next(count) % 2])))
+            else:
+                requests.publish(long_request)
+            ends = time.perf_counter() + (seconds if flood else seconds / 3)
+            while time.perf_counter() < ends:
+                executor.spin_once(timeout_sec=ends - time.perf_counter())
+            for timer in timers:
+                node.destroy_timer(timer)
+            if not wait_until(lambda: outstanding[0] == 0, 30.0,
+                              lambda timeout: executor.spin_once(timeout_sec=timeout)):
+                raise RuntimeError('a service call had no answer in 30 s')
+            for name, values in times.items():
+                rows.append({'load': load, 'service': name, 'calls': len(values),
+                             'plans_published': len(published) - plans_before,
+                             'planned': planned[0] if name == 'replan' else None,
+                             **{f'{k}_ms': v * 1e3 for k, v in _percentiles(values).items()}})
+        executor.shutdown()
+        node.destroy_node()
+    return rows
+
+
 #: Horizons of the stream rows, in instruction cycles (the default is 3).
 STREAM_HORIZONS = (2, 3, 4, 5, 8)
 
@@ -568,6 +671,17 @@ def _sections(args):
            [[r['timing'], r['poses'], r['requests'], f"{r['p50_ms']:.1f}",
              f"{r['p99_ms']:.1f}", f"{r['max_ms']:.1f}"] for r in latency],
            'latency', latency)
+    services = service_rows()
+    yield ("The planner's services while it plans (DDS, localhost): round trips of replan "
+           f'every {REPLAN_PERIOD * 1e3:g} ms and GetParameters every '
+           f'{PARAMETER_PERIOD * 1e3:g} ms',
+           ['load', 'service', 'calls', 'p50 [ms]', 'p99 [ms]', 'max [ms]',
+            'replans planned (the rest superseded)', 'plans published'],
+           [[r['load'], r['service'], r['calls'], f"{r['p50_ms']:.1f}", f"{r['p99_ms']:.1f}",
+             f"{r['max_ms']:.1f}", '-' if r['planned'] is None else r['planned'],
+             r['plans_published']]
+            for r in services],
+           'services', services)
     streams = stream_rows(args.stream_runs)
     yield ('Streaming in the node: a 2 deg roll, 80 PoseStamped at 20 ms, planner and servo '
            'over DDS; share of the horizons published on time, per run',
