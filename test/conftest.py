@@ -16,10 +16,8 @@ import os
 import random
 
 from jerk_planner import thread_policy
-from jerk_planner.core.problem import Boundary, Limits, Problem
 from jerk_planner.core.problem_file import load_problem
 from jerk_planner.resources import config_path
-import numpy as np
 import pytest
 
 # The package's thread policy, as in every entry point (the nodes the tests start apply it too).
@@ -40,13 +38,3 @@ def case_a():
 @pytest.fixture(scope='session')
 def case_b():
     return load_problem(config_path('stewart_paper.yaml'))
-
-
-def random_problem(rng, point_count, joint_count=3, at_rest=True, **kwargs):
-    waypoints = np.cumsum(rng.normal(size=(point_count, joint_count)), axis=0)
-    limits = Limits(rng.uniform(1, 3, joint_count), rng.uniform(1, 3, joint_count),
-                    rng.uniform(1, 3, joint_count))
-    boundary = None
-    if not at_rest:
-        boundary = Boundary(*(rng.uniform(-0.3, 0.3, size=(4, joint_count))))
-    return Problem(waypoints, limits, boundary=boundary, **kwargs)

@@ -15,7 +15,7 @@
 """The dense SQP (reduced problem, exact Hessian) solves the same problem as the others (#6)."""
 
 from jerk_planner.core import dense_sqp, full_space
-from jerk_planner.core.planner import (_uses_dense_sqp, plan, PlanStatus, prepare_solvers,
+from jerk_planner.core.planner import (plan, PlanStatus, prepare_solvers,
                                        proportional_intervals, SOLVER_MARGIN)
 from jerk_planner.core.problem import Boundary
 from jerk_planner.core.problem_file import load_problem
@@ -24,8 +24,7 @@ from jerk_planner.core.sqp import SolverOptions
 from jerk_planner.resources import config_path
 import numpy as np
 import pytest
-from test_full_space import smooth_problem
-from test_planner import assert_within_limits_on_samples
+from support import assert_within_limits_on_samples, smooth_problem
 
 REDUCED = SolverOptions(formulation='reduced')
 FULL_SPACE = SolverOptions(formulation='full_space')
@@ -80,16 +79,6 @@ def test_the_paper_case_a_converges_in_a_few_iterations():
     assert result.status is PlanStatus.OK and result.iterations <= 10
     assert result.objective == pytest.approx(plan(problem, options=FULL_SPACE).objective,
                                              rel=1e-9)
-
-
-def test_auto_uses_the_dense_sqp_for_a_few_intervals_only():
-    small = smooth_problem(dense_sqp.DENSE_MAX_INTERVALS - 1, 1.0)
-    large = smooth_problem(dense_sqp.DENSE_MAX_INTERVALS, 1.0)
-    assert small.interval_count == dense_sqp.DENSE_MAX_INTERVALS
-    assert _uses_dense_sqp(small, SolverOptions())
-    assert not _uses_dense_sqp(large, SolverOptions())
-    assert not _uses_dense_sqp(small, FULL_SPACE)
-    assert _uses_dense_sqp(large, DENSE)
 
 
 def test_a_failed_dense_solve_falls_back_to_ipopt(monkeypatch):

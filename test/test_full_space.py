@@ -16,14 +16,13 @@
 from dataclasses import replace
 import itertools
 
-from jerk_planner import bench
 from jerk_planner.core import full_space
 from jerk_planner.core.constraints import exact_peaks, interior_velocity_extrema
-from jerk_planner.core.planner import (_uses_casadi, evaluate, plan, PlanStatus,
-                                       proportional_intervals, SOLVER_MARGIN)
+from jerk_planner.core.planner import (evaluate, plan, PlanStatus, proportional_intervals,
+                                       SOLVER_MARGIN)
 from jerk_planner.core.planner_settings import PlannerSettings
 from jerk_planner.core.poses import load_platform, roll_trajectory, ros_parameters
-from jerk_planner.core.problem import Anchoring, Boundary, Limits, Mode, Problem
+from jerk_planner.core.problem import Boundary, Limits, Mode, Problem
 from jerk_planner.core.problem_file import read_yaml
 from jerk_planner.core.request import MotionState, plan_request
 from jerk_planner.core.spline import solve_spline
@@ -32,16 +31,10 @@ from jerk_planner.core.stewart import check_reachable
 from jerk_planner.resources import config_path
 import numpy as np
 import pytest
-from test_planner import assert_within_limits_on_samples
+from support import assert_within_limits_on_samples, smooth_problem
 
 REDUCED = SolverOptions(formulation='reduced')
 FULL_SPACE = SolverOptions(formulation='full_space')
-
-
-def smooth_problem(point_count, time_factor, **kwargs):
-    """Random smooth via points at ``time_factor`` x the Eq. 20 shape's feasible time."""
-    return bench.smooth_problem(point_count, minimum_time=False, time_factor=time_factor,
-                                **kwargs)
 
 
 def full_space_plan(problem):
@@ -127,16 +120,6 @@ def test_plan_in_full_space_matches_its_own_solver():
     result = plan(problem, options=FULL_SPACE)
     assert result.feasible
     assert result.objective == pytest.approx(full_space_plan(problem).objective, rel=1e-9)
-
-
-def test_auto_uses_casadi_for_free_fixed_time_problems_only():
-    problem = smooth_problem(10, 1.5)
-    anchored = replace(problem, anchoring=Anchoring(
-        np.linspace(0, problem.execution_time, 10), tolerance=0.01))
-    assert _uses_casadi(problem, SolverOptions()) is full_space.available()
-    assert not _uses_casadi(anchored, SolverOptions())
-    assert not _uses_casadi(problem, SolverOptions(finite_differences=True))
-    assert not _uses_casadi(problem, REDUCED)
 
 
 def test_past_its_deadline_the_start_is_returned_and_verified():

@@ -673,8 +673,9 @@ def test_killed_servo_leaves_a_bag_readable_to_its_last_flush(nodes, tmp_path, c
     assert np.count_nonzero(np.isclose(steps, 1e-3, rtol=0, atol=1e-9)) > 0.9 * steps.size
     assert 'ends early' in capsys.readouterr().err
     from jerk_planner.cli import main
-    from rosbags.highlevel import AnyReader
-    with pytest.raises(Exception):
+    from rosbags.highlevel import AnyReader, AnyReaderError
+    # Without its metadata.yaml the killed bag is no bag to rosbags (nor to ros2 bag).
+    with pytest.raises(AnyReaderError):
         with AnyReader([bag]):
             pass
     assert main(['recover', str(bag), '--out', str(tmp_path / 'recovered')]) == 0

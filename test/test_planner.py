@@ -15,28 +15,15 @@
 """Interval optimisation (paper Eq. 13-20): the paper's cases, modes, infeasibility."""
 import dataclasses
 
-from conftest import random_problem
 from hypothesis import given, settings, strategies as st
 from jerk_planner.core import paper_cases
 from jerk_planner.core.constraints import exact_peaks
 from jerk_planner.core.planner import (evaluate, minimum_feasible_time, plan, PlanStatus,
                                        proportional_intervals)
 from jerk_planner.core.problem import Mode
-from jerk_planner.core.sampling import sample
 import numpy as np
 import pytest
-
-
-def assert_within_limits_on_samples(result):
-    """Limits on every servo-period sample, independently of the plan's own peaks."""
-    samples = sample(result.spline, result.problem.servo_period)
-    assert samples.times[0] == 0 and samples.times[-1] == pytest.approx(result.execution_time)
-    assert np.all(np.diff(samples.times) <= result.problem.servo_period + 1e-12)
-    limits = result.problem.limits
-    for values, limit in ((samples.velocities, limits.velocity),
-                          (samples.accelerations, limits.acceleration),
-                          (samples.jerks, limits.jerk)):
-        assert np.all(np.abs(values) <= limit)
+from support import assert_within_limits_on_samples, random_problem
 
 
 def test_case_a_is_feasible_and_at_least_as_good_as_the_papers_intervals(case_a):
@@ -136,11 +123,13 @@ def test_every_feasible_plan_holds_its_limits_on_dense_samples(
     else:
         problem = dataclasses.replace(problem, mode=mode)
     result = plan(problem)
-    assert result.status in set(PlanStatus)
+    assert result.feasible == (result.status is PlanStatus.OK)
     if result.feasible:
         assert_within_limits_on_samples(result)
     else:
-        assert result.message
+        assert 'limit' in result.message or 'no feasible' in result.message, result.message
+    if mode is not Mode.FIXED_TIME and at_rest:
+        assert result.feasible, result.message
     if mode is Mode.FIXED_TIME and time_factor < 0.99 and at_rest:
         assert result.status is PlanStatus.INFEASIBLE
         assert result.min_feasible_time > problem.execution_time
@@ -151,11 +140,14 @@ def test_an_exhausted_iteration_budget_never_yields_an_unverified_plan(case_a, i
     from jerk_planner.core.sqp import SolverOptions
     result = plan(case_a, options=SolverOptions(max_iterations=iterations,
                                                 activation_rounds=1))
-    assert result.status in set(PlanStatus)
+    optimum = plan(case_a)
+    assert optimum.converged and result.objective > optimum.objective * (1 + 1e-9)
+    # Stopped short of the optimum: published only if verified, and never as the optimum.
+    assert not result.converged and 'not the optimum' in result.message, result.message
     if result.feasible:
         assert_within_limits_on_samples(result)
     else:
-        assert result.message
+        assert 'limit' in result.message, result.message
 
 
 def test_a_solver_deadline_returns_the_verified_iterate_or_says_it_stopped():
@@ -176,8 +168,11 @@ def test_a_solver_deadline_returns_the_verified_iterate_or_says_it_stopped():
             assert stopped.feasible
             assert stopped.objective >= unlimited.objective * (1 - 1e-9)
             assert_within_limits_on_samples(stopped)
+        elif stopped.feasible:
+            # The minimum-time shape stretched to T: verified, and not called the optimum.
+            assert 'not the optimum' in stopped.message and not stopped.converged
+            assert_within_limits_on_samples(stopped)
         else:
-            assert not stopped.feasible
             assert stopped.message.endswith('(the solver stopped at its deadline)')
 
 

@@ -46,11 +46,11 @@ import time
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from . import full_space
 from .constraints import exact_peaks
 from .planner import Plan, plan, PlanStatus, proportional_intervals
 from .problem import Boundary, Mode, Problem, ProblemError
 from .sampling import sample, sampled_peaks, within_limits
+from .solver_policy import for_parts
 from .spline import KnotSpline
 from .sqp import SolverOptions
 
@@ -126,9 +126,7 @@ def plan_in_parts(problem: Problem, part_size: int, times=None,
     junctions.append(problem.waypoints.shape[0] - 1)
     end = len(junctions) - 1
 
-    part_options = replace(options, diagnose_infeasible=False)
-    if options.formulation == 'auto' and full_space.available():
-        part_options = replace(part_options, formulation='full_space')
+    part_options = for_parts(options)
 
     def solve(first_index, last_index):
         first, last = junctions[first_index], junctions[last_index]

@@ -27,7 +27,8 @@ Jerk-optimal interval scheduling (paper Sec. II, Eq. 13-20) and its two variants
 The paper's SQP-F is, with casadi installed, SQP with an exact Hessian over h for a few
 via points (:mod:`.dense_sqp`) and IPOPT on the full-space formulation for more
 (:mod:`.full_space`); otherwise, and as their fallback, scipy's SLSQP over h with exact
-gradients (the reduced formulation, here). A request whose limits cannot all hold is a
+gradients (the reduced formulation, here). Which of them runs for which problem, and in
+what order they fall back, is :mod:`.solver_policy`'s table. A request whose limits cannot all hold is a
 result, not an exception: it names the limit and joint that fail, the least ratio of peak
 to limit found at the requested T, and the minimum feasible T. Every returned plan is
 checked on dense samples at the servo period.
@@ -47,6 +48,7 @@ from .constraints import exact_peaks, limit_ratio_jacobian, limit_ratios, Peaks
 from .objective import jerk_integral, jerk_integral_gradient
 from .problem import LIMIT_NAMES, Mode, Problem, ProblemError
 from .sampling import sample, sampled_peaks, Samples, within_limits
+from .solver_policy import MIN_TIME_STARTS, solvers
 from .spline import KnotSpline
 from .sqp import IntervalModel, minimize_sqp, Preempted, SolverOptions, SqpResult
 
@@ -452,22 +454,6 @@ def _solve_jerk_at_time(model, duration, h0, options):
         h0 / scale, options)
 
 
-def _uses_casadi(problem: Problem, options: SolverOptions) -> bool:
-    """Whether a solve goes to :mod:`.dense_sqp` or :mod:`.full_space` (``SolverOptions``)."""
-    if options.finite_differences or _is_anchored(problem):
-        return False
-    if options.formulation == 'auto':
-        return full_space.available()
-    return options.formulation in ('dense_sqp', 'full_space')
-
-
-def _uses_dense_sqp(problem: Problem, options: SolverOptions) -> bool:
-    """Whether a casadi solve starts with the dense SQP (``'auto'``: a few intervals)."""
-    return options.formulation == 'dense_sqp' or (
-        options.formulation == 'auto'
-        and problem.interval_count <= dense_sqp.DENSE_MAX_INTERVALS)
-
-
 def _solve_in_casadi(model, h0, options, jerk_weight=1.0, time_weight=0.0):
     """
     Minimise k_J * jerk integral + k_T * T from intervals ``h0`` (s) with casadi's solvers.
@@ -485,7 +471,8 @@ def _solve_in_casadi(model, h0, options, jerk_weight=1.0, time_weight=0.0):
     :data:`INFEASIBILITY_CHECK_MAX_INTERVALS` intervals.
     """
     problem = model.problem
-    if time_weight == 0 and _uses_dense_sqp(problem, options) and not options.should_stop:
+    if time_weight == 0 and 'dense_sqp' in solvers(problem, options) and (
+            not options.should_stop):
         dense = dense_sqp.solve_dense(problem, model.spline(h0), SOLVER_MARGIN,
                                       max_iterations=min(options.max_iterations,
                                                          dense_sqp.MAX_ITERATIONS))
@@ -536,7 +523,7 @@ def prepare_solvers(joint_count: int, interval_counts,
 
 def _solve_fixed_time(model, duration, h0, options):
     """Phase: the jerk optimum at fixed time, in full space or reduced (``SolverOptions``)."""
-    if _uses_casadi(model.problem, options):
+    if 'full_space' in solvers(model.problem, options):
         result = _solve_in_casadi(model, h0, options)
         if result is not None:
             return _as_sqp_result(result, duration)
@@ -711,17 +698,14 @@ def _solve_min_time(model, options):
     """
     problem = model.problem
     feasible = functools.cache(lambda: _feasible_start(model))
-    if _uses_casadi(problem, options):
+    if 'full_space' in solvers(problem, options, free_time=True):
         scaled = _scaled_shape(model)
-        # From a start that meets every limit IPOPT converged in 4 of the 6 cases where it
-        # had not from the scaled shape (30 start-in-motion requests of the node); from
-        # uniform intervals it solved one of the recorded node requests where both failed
-        # and SLSQP stayed at a feasible start 37x longer than the minimum.
-        for start in (lambda: scaled, feasible,
-                      lambda: np.full(scaled.size, scaled.sum() / scaled.size)):
-            if start() is None or options.should_stop:
+        starts = {'scaled': lambda: scaled, 'feasible': feasible,
+                  'uniform': lambda: np.full(scaled.size, scaled.sum() / scaled.size)}
+        for name in MIN_TIME_STARTS:
+            if starts[name]() is None or options.should_stop:
                 continue
-            found = _minimum_time_in_full_space(model, start(), options)
+            found = _minimum_time_in_full_space(model, starts[name](), options)
             if found is not None:
                 return found
     if problem.boundary.is_at_rest:
@@ -844,7 +828,7 @@ def _solve_time_jerk(model, options):
     problem = model.problem
     weights = problem.weights
     h0 = _feasible_start(model)
-    if _uses_casadi(problem, options):
+    if 'full_space' in solvers(problem, options, free_time=True):
         start = _scaled_shape(model) if h0 is None else h0
         result = _solve_in_casadi(model, 1.5 * start, options, weights.jerk, weights.time)
         if result is not None and result.converged:
@@ -944,8 +928,27 @@ def _infeasible_fixed_time(model, duration, h0, iterations, started, options):
                        detail='the jerk optimum was not found, these are the least-peak '
                               'intervals')
     if not _is_anchored(problem):
-        t_min = minimum_feasible_time(problem, options)
+        fastest = minimum_time_intervals(problem, options)
+        t_min = None if fastest is None else float(fastest.sum())
         minimum = 'minimum feasible T = ' + ('unknown' if t_min is None else f'{t_min:.6g} s')
+        if t_min is not None and t_min <= duration:
+            # T is feasible and the solver's budget ran out first (Case A after one SLSQP
+            # iteration had read "cannot be met ... minimum feasible T = 8.92 s" at 9.1 s).
+            stretched = model.spline(fastest * (duration / t_min))
+            if _exactly_feasible(stretched, problem):
+                return _finish(problem, stretched, PlanStatus.OK, iterations, started,
+                               f'fixed_time T={duration:g} s (the minimum-time intervals '
+                               f'stretched to T), '
+                               f'{_describe_peaks(exact_peaks(stretched, problem.limits))}',
+                               solver=minimax.solver, converged=False,
+                               detail='the solver stopped before it found the jerk optimum')
+            return _finish(problem, spline, PlanStatus.NOT_CONVERGED, iterations, started,
+                           f'not converged at T={duration:g} s: no intervals meeting every '
+                           f'limit were found (the least peak found is {ratio:.3f} x the '
+                           f'{limit} limit of {problem.joint_names[joint]}), though T = '
+                           f'{t_min:.6g} s is feasible; raise the iteration budget',
+                           min_feasible_time=t_min, best_ratio=ratio, solver=minimax.solver,
+                           converged=False)
     else:
         t_min = _anchored_stretch(problem, ratios) * duration if (
             problem.boundary.is_at_rest) else None

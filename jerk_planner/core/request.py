@@ -32,6 +32,7 @@ from .parts import plan_in_parts
 from .planner import Plan, plan, PlanStatus, proportional_intervals, scaled_feasible_time
 from .problem import (Anchoring, Boundary, check_travel_time, check_waypoints, Mode, Problem,
                       ProblemError)
+from .solver_policy import minimum_time_first
 from .sqp import SolverOptions
 from .stewart import outside_stroke_range
 
@@ -88,13 +89,6 @@ def check_request(settings, waypoints, duration=None, times=None,
                            f'max_execution_time {longest:g} s')
     check_travel_time(waypoints, settings.limits.velocity, settings.joint_names, longest)
     return waypoints
-
-
-#: Up to this many intervals, an ``extend_time`` request that may be infeasible solves its
-#: minimum time first: for a 4-pose request that costs about one fixed-time solve (26 ms
-#: median), against 30-300 ms for IPOPT to prove its T infeasible; on a long path the
-#: minimum time costs far more than the fixed-time solve it might save.
-MIN_TIME_FIRST_MAX_INTERVALS = 12
 
 
 def _round_up(duration, period):
@@ -256,7 +250,7 @@ def _plan_or_extend(problem, settings, options, times):
     """
     Plan a fixed-time request, or at its minimum feasible T where its own T is too short.
 
-    A short request (:data:`MIN_TIME_FIRST_MAX_INTERVALS`) whose T is below the one at
+    A short request (:func:`.solver_policy.minimum_time_first`) whose T is below the one at
     which the time-scaled proportional shape (paper Eq. 20) meets every limit may well be
     infeasible, so its minimum time is solved first: an infeasible request then costs that
     solve and one fixed-time solve, not a failed solve at its own T as well (a 20 ms
@@ -265,8 +259,7 @@ def _plan_or_extend(problem, settings, options, times):
     """
     free = replace(problem, anchoring=None)
     fastest = None
-    if problem.interval_count <= MIN_TIME_FIRST_MAX_INTERVALS and (
-            problem.execution_time < scaled_feasible_time(free, proportional_intervals(free))):
+    if minimum_time_first(problem, scaled_feasible_time(free, proportional_intervals(free))):
         fastest = _fastest(free, options)
         if fastest.feasible and fastest.execution_time > problem.execution_time:
             return _extended(free, settings, options, fastest)

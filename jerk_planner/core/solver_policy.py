@@ -1,0 +1,94 @@
+# Copyright 2026 jerk_planner developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Which solver plans which problem, and what runs when it fails: the policy in one place.
+
+With ``SolverOptions.formulation`` ``'auto'`` (the default) and casadi installed:
+
+================================================  =============================================
+problem                                           solvers, in the order they are tried
+================================================  =============================================
+fixed_time, up to :data:`DENSE_MAX_INTERVALS`      dense_sqp, full_space, reduced, start
+fixed_time, more intervals                        full_space, reduced, start
+fixed_time, a part of a long path (paper Eq. 11)  full_space, reduced, start (:func:`for_parts`)
+min_time                                          full_space from each of
+                                                  :data:`MIN_TIME_STARTS`, then reduced
+time_jerk                                         full_space, reduced
+anchored timing, or finite differences            reduced
+================================================  =============================================
+
+``'dense_sqp'`` starts every fixed-time solve with the dense SQP whatever its size,
+``'full_space'`` skips it, ``'reduced'`` (and a machine without casadi) uses SLSQP alone.
+``start`` is the start intervals, when a solver's answer is unusable; ``reduced`` at a free T
+is the minimax over the shape at rest and SLSQP with restarts otherwise (:mod:`.planner`).
+Every plan names the solver that produced it (:attr:`.planner.Plan.solver`) and whether it
+converged. For a request of the node, :func:`minimum_time_first` says when an
+``extend_time`` request solves its minimum time before its own T.
+"""
+from __future__ import annotations
+
+from dataclasses import replace
+
+from . import full_space
+from .dense_sqp import DENSE_MAX_INTERVALS
+from .problem import Problem
+from .sqp import SolverOptions
+
+#: Starts of IPOPT's minimum time, in order, until one is verified: the proportional shape
+#: (paper Eq. 20) scaled in time, a start that meets every limit (it converged in 4 of the
+#: 6 node requests where the scaled shape had not), and uniform intervals (one recorded
+#: node request where both failed and SLSQP had stayed 37x above the minimum).
+MIN_TIME_STARTS = ('scaled', 'feasible', 'uniform')
+#: Up to this many intervals, an ``extend_time`` request that may be infeasible solves its
+#: minimum time first: for a 4-pose request that costs about one fixed-time solve (26 ms
+#: median), against 30-300 ms for IPOPT to prove its T infeasible; on a long path the
+#: minimum time costs far more than the fixed-time solve it might save.
+MIN_TIME_FIRST_MAX_INTERVALS = 12
+
+
+def solvers(problem: Problem, options: SolverOptions, free_time: bool = False
+            ) -> tuple[str, ...]:
+    """
+    Return the formulations tried for ``problem``, in order (the table above).
+
+    ``free_time``: a phase with T free (min_time, time_jerk); a min_time plan's fixed-time
+    solves (on the servo grid) are fixed-time phases.
+    """
+    anchored = problem.anchoring is not None and not problem.anchoring.is_free
+    if (options.finite_differences or anchored or options.formulation == 'reduced'
+            or not full_space.available()):
+        return ('reduced',)
+    dense = not free_time and (options.formulation == 'dense_sqp' or (
+        options.formulation == 'auto' and problem.interval_count <= DENSE_MAX_INTERVALS))
+    return ('dense_sqp',) * dense + ('full_space', 'reduced')
+
+
+def for_parts(options: SolverOptions) -> SolverOptions:
+    """
+    Return the options of one part of a long path.
+
+    IPOPT in full space where ``'auto'`` would pick the dense SQP, and no infeasibility
+    diagnosis: a part that fails is merged with the next one instead.
+    """
+    options = replace(options, diagnose_infeasible=False)
+    if options.formulation == 'auto' and full_space.available():
+        options = replace(options, formulation='full_space')
+    return options
+
+
+def minimum_time_first(problem: Problem, scaled_time: float) -> bool:
+    """Whether a fixed-time ``extend_time`` request solves its minimum time first."""
+    return (problem.interval_count <= MIN_TIME_FIRST_MAX_INTERVALS
+            and problem.execution_time < scaled_time)

@@ -1,0 +1,66 @@
+# Copyright 2026 jerk_planner developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The solver policy's table is what plans report (jerk_planner.core.solver_policy)."""
+from dataclasses import replace
+
+from jerk_planner.core import dense_sqp, full_space
+from jerk_planner.core.parts import plan_in_parts
+from jerk_planner.core.planner import plan
+from jerk_planner.core.problem import Anchoring, Mode
+from jerk_planner.core.solver_policy import for_parts, solvers
+from jerk_planner.core.sqp import SolverOptions
+import numpy as np
+import pytest
+from support import smooth_problem
+
+pytestmark = pytest.mark.skipif(not full_space.available(), reason='needs casadi')
+SMALL = smooth_problem(dense_sqp.DENSE_MAX_INTERVALS - 1, 1.0)
+LARGE = smooth_problem(dense_sqp.DENSE_MAX_INTERVALS, 1.0)
+
+
+def test_the_table_by_problem_class():
+    auto = SolverOptions()
+    assert SMALL.interval_count == dense_sqp.DENSE_MAX_INTERVALS
+    assert solvers(SMALL, auto) == ('dense_sqp', 'full_space', 'reduced')
+    assert solvers(LARGE, auto) == ('full_space', 'reduced')
+    assert solvers(SMALL, auto, free_time=True) == ('full_space', 'reduced')
+    assert solvers(LARGE, SolverOptions(formulation='dense_sqp'))[0] == 'dense_sqp'
+    assert solvers(SMALL, SolverOptions(formulation='full_space'))[0] == 'full_space'
+    anchored = replace(SMALL, anchoring=Anchoring(
+        np.linspace(0, SMALL.execution_time, SMALL.waypoints.shape[0]), tolerance=0.01))
+    for problem, options in ((anchored, auto), (SMALL, SolverOptions(finite_differences=True)),
+                             (SMALL, SolverOptions(formulation='reduced'))):
+        assert solvers(problem, options) == ('reduced',)
+    assert for_parts(auto).formulation == 'full_space'
+    assert not for_parts(auto).diagnose_infeasible
+
+
+@pytest.mark.parametrize('problem, options, expected', [
+    (SMALL, SolverOptions(), 'dense_sqp'),
+    (LARGE, SolverOptions(), 'full_space'),
+    (replace(SMALL, mode=Mode.MIN_TIME, execution_time=None), SolverOptions(), 'full_space'),
+    (SMALL, SolverOptions(finite_differences=True), 'reduced'),
+    (SMALL, SolverOptions(formulation='reduced'), 'reduced'),
+])
+def test_a_plan_names_the_first_solver_of_its_row(problem, options, expected):
+    result = plan(problem, options=options)
+    assert result.feasible and result.converged
+    assert result.solver == expected
+
+
+def test_parts_of_a_long_path_are_solved_in_full_space():
+    problem = smooth_problem(13, 1.2)
+    result = plan_in_parts(problem, 4)
+    assert result.feasible and set(result.solver.split('+')) == {'full_space'}
