@@ -19,6 +19,7 @@ import dataclasses
 import os
 from pathlib import Path
 import tempfile
+import time
 
 from jerk_planner.bag import read_messages
 from jerk_planner.core.poses import load_platform, poses_from_mapping
@@ -33,6 +34,7 @@ import pytest
 PARAMS = str(config_path('stewart_platform.yaml'))
 LIMITS = {'velocity': 0.385, 'acceleration': 3.0, 'jerk': 40.0}
 WAIT = 30.0
+NAMES = [f'leg_{i}' for i in range(1, 7)]
 
 
 @pytest.fixture(scope='module')
@@ -83,6 +85,31 @@ def _send(nodes, publisher, message, plans_before):
     nodes.client.wait(lambda: len(nodes.client.planner_messages) > answers, WAIT,
                       "the planner's diagnostics (another topic, so maybe later)")
     return nodes.client.plans[-1]
+
+
+def _settled(nodes):
+    """
+    Bring the command to rest at home with a plan of this test's own; return the strokes.
+
+    So that no test starts from wherever an earlier one left the platform.
+    """
+    client = nodes.client
+    home = np.zeros(len(NAMES))
+    if not client.plans:
+        # A servo that has had no trajectory yet has no state to start a lone waypoint from.
+        _send(nodes, client.joints, joint_request(NAMES, np.vstack([home + 0.001, home]), 1.5),
+              0)
+    else:
+        # The planner's command may be home already where the newest message on the
+        # topic is not its plan (a test publishes its own): it then has nothing to plan.
+        plans, answers = len(client.plans), len(client.planner_messages)
+        send_until_acknowledged(client, client.joints, joint_request(NAMES, home[None, :], 1.5),
+                                WAIT)
+        client.wait(lambda: len(client.plans) > plans or any(
+            'nothing to plan' in m for m in client.planner_messages[answers:]), WAIT,
+            'a plan home, or the answer that the command is there')
+    _wait_until_executed(nodes, client.plans[-1])
+    return home
 
 
 def test_pose_array_in_joint_trajectory_out(nodes):
@@ -160,18 +187,17 @@ def test_anchored_timing_keeps_via_points_on_their_nominal_times(nodes):
     """Take nominal times from time_from_start and from Path stamps, tolerance 0."""
     from jerk_planner.demo import path_request, timed_joint_request
     names = [f'leg_{i}' for i in range(1, 7)]
-    _wait_until_executed(nodes, nodes.client.plans[-1])
+    held = _settled(nodes)
     _set_parameters(nodes, timing='anchored', retiming_tolerance=0.0)
     try:
-        held = np.array(nodes.client.plans[-1].points[-1].positions)
         targets = held + np.array([[0.004] * 6, [0.01] * 6, [0.006] * 6])
         times = [0.3, 0.7, 1.2]
         plan = _send(nodes, nodes.client.joints, timed_joint_request(names, targets, times),
                      len(nodes.client.plans))
         points, _, _, offsets = _points(plan)
         assert offsets[-1] == 1_200_000_000
-        for target, time in zip(targets, times):
-            np.testing.assert_allclose(points[round(time * 1000)], target, atol=1e-9)
+        for target, due in zip(targets, times):
+            np.testing.assert_allclose(points[round(due * 1000)], target, atol=1e-9)
         assert_within_limits(plan)
         assert 'knots within' in nodes.client.planner_messages[-1]
         data = read_yaml(config_path('example_poses.yaml'))
@@ -182,8 +208,8 @@ def test_anchored_timing_keeps_via_points_on_their_nominal_times(nodes):
                      len(nodes.client.plans))
         points, _, _, offsets = _points(plan)
         assert offsets[-1] == round(pose_times[-1] * 1e9)
-        for position, quaternion, time in zip(positions, quaternions, pose_times):
-            np.testing.assert_allclose(points[round(time * 1000)],
+        for position, quaternion, due in zip(positions, quaternions, pose_times):
+            np.testing.assert_allclose(points[round(due * 1000)],
                                        strokes(geometry, position, quaternion)[0], atol=1e-9)
         assert_within_limits(plan)
     finally:
@@ -206,11 +232,10 @@ def test_pose_stream_is_planned_over_a_receding_horizon(nodes):
     printed, and only a few are required (a node that could not keep up got 1 or 2).
     Every plan ends at rest, so a late one never leaves the servo halting from speed.
     """
-    import time
     from geometry_msgs.msg import PoseStamped
     from scipy.spatial.transform import Rotation
     client = nodes.client
-    _wait_until_executed(nodes, client.plans[-1])
+    _settled(nodes)
     publisher = client.node.create_publisher(PoseStamped, '/jerk_planner/pose_stream', 50)
     client.wait(lambda: publisher.get_subscription_count() > 0, WAIT, 'the planner')
     geometry = load_platform(PARAMS)
@@ -266,7 +291,7 @@ def test_a_lone_pose_after_a_stream_ended_is_still_reached(nodes):
     from geometry_msgs.msg import PoseStamped
     from scipy.spatial.transform import Rotation
     client = nodes.client
-    _wait_until_executed(nodes, client.plans[-1])
+    _settled(nodes)
     publisher = client.node.create_publisher(PoseStamped, '/jerk_planner/pose_stream', 50)
     client.wait(lambda: publisher.get_subscription_count() > 0, WAIT, 'the planner')
     geometry = load_platform(PARAMS)
@@ -306,7 +331,7 @@ def test_solver_time_budget_publishes_only_verified_plans(nodes):
     # Replan repeats the last request from the current state, so give it one that is
     # still under way (a request whose target is reached has nothing left to plan).
     names = [f'leg_{i}' for i in range(1, 7)]
-    held = np.array(nodes.client.plans[-1].points[-1].positions)
+    held = _settled(nodes)
     _send(nodes, nodes.client.joints, joint_request(names, (held + 0.005)[None, :], 3.0),
           len(nodes.client.plans))
     plans = len(nodes.client.plans)
@@ -329,6 +354,7 @@ def test_solver_time_budget_publishes_only_verified_plans(nodes):
 
 
 def test_bad_request_is_rejected_and_the_last_plan_stays(nodes):
+    _settled(nodes)
     plans = len(nodes.client.plans)
     last = nodes.client.plans[-1]
     positions = np.array([[0, 0, 0.45], [0, 0, float('nan')]])
@@ -365,7 +391,7 @@ def test_absurd_times_sizes_and_stamps_are_refused_before_planning(nodes):
     client = nodes.client
     geometry = load_platform(PARAMS)
     names = [f'leg_{i}' for i in range(1, 7)]
-    held = np.array(client.plans[-1].points[-1].positions)
+    held = _settled(nodes)
     targets = held + np.array([[0.004] * 6, [0.01] * 6, [0.006] * 6])
     far = targets.copy()
     far[1, 0] = 1e9
@@ -430,6 +456,10 @@ def test_replan_service_answers_and_republishes(nodes):
     from std_srvs.srv import Trigger
     client = nodes.client.node.create_client(Trigger, '/jerk_planner/replan')
     assert client.wait_for_service(timeout_sec=WAIT)
+    # A request still under way: replan plans it again from the current state.
+    held = _settled(nodes)
+    _send(nodes, nodes.client.joints, joint_request(NAMES, (held + 0.005)[None, :], 3.0),
+          len(nodes.client.plans))
     plans = len(nodes.client.plans)
     response = _call(nodes, client, Trigger.Request())
     assert response.success, response.message
@@ -466,8 +496,8 @@ def test_servo_refuses_a_trajectory_that_would_jump(nodes):
     from jerk_planner.planner_node import TRAJECTORY_QOS
     from trajectory_msgs.msg import JointTrajectory
     client = nodes.client
+    held = _settled(nodes)
     client.wait(lambda: client.servo.get('state') == 'idle', WAIT, 'the servo to hold')
-    held = np.array(client.plans[-1].points[-1].positions)
     refused = int(client.servo.get('trajectories_refused', 0))
     publisher = client.node.create_publisher(JointTrajectory, '/jerk_planner/joint_trajectory',
                                              TRAJECTORY_QOS)
@@ -501,7 +531,7 @@ def test_restarted_planner_starts_from_where_the_servo_holds(nodes):
     """Kill the planner; a new one learns the servo's position from its joint states."""
     client = nodes.client
     names = [f'leg_{i}' for i in range(1, 7)]
-    held = np.full(6, 0.01)
+    held = _settled(nodes) + 0.01
     _send(nodes, client.joints, joint_request(names, held[None, :], 1.0), len(client.plans))
     client.wait(lambda: client.servo.get('state') == 'idle', WAIT, 'the servo to hold')
     received, refused = _kill_and_restart_planner(nodes, 'planner_restarted.log')
@@ -520,8 +550,7 @@ def test_planner_restarted_mid_motion_takes_over_from_the_servos_command(nodes):
     """Kill the planner while the servo moves; the new plan continues its command, C2."""
     client = nodes.client
     names = [f'leg_{i}' for i in range(1, 7)]
-    _wait_until_executed(nodes, client.plans[-1])
-    held = np.array(client.plans[-1].points[-1].positions)
+    held = _settled(nodes)
     old = _send(nodes, client.joints, joint_request(names, (held + 0.03)[None, :], 20.0),
                 len(client.plans))
     old_stamp = old.header.stamp.sec * 10**9 + old.header.stamp.nanosec
@@ -558,7 +587,6 @@ def test_load_of_200_requests_per_second_keeps_the_node_responsive(nodes):
     Newest wins, memory stays bounded, every plan is valid (checked at teardown). Service
     times are printed, not asserted: they are wall-clock times on a shared machine.
     """
-    import time
     from rcl_interfaces.srv import GetParameters
     from std_srvs.srv import Trigger
     client = nodes.client
@@ -604,11 +632,25 @@ def test_load_of_200_requests_per_second_keeps_the_node_responsive(nodes):
     assert memory_after - memory_before < 50_000
 
 
-def test_servo_bag_reads_back_with_two_independent_readers(nodes):
-    nodes.client.wait(lambda: nodes.client.servo.get('state') == 'idle', WAIT,
-                      'the servo to finish')
-    assert stop_node(nodes.servo) == 0
-    bag = nodes.work / 'bag'
+def test_servo_bag_reads_back_with_two_independent_readers(nodes, tmp_path):
+    """A servo of its own executes a motion and stops cleanly; both readers read its bag."""
+    held = _settled(nodes)
+    servo = start_node('mock_servo_node', ['--params-file', str(config_path('mock_servo.yaml')),
+                                           '-p', f'output_dir:={tmp_path}', '-p',
+                                           'bag_name:=readback'], nodes.env,
+                       tmp_path / 'servo.log')
+    try:
+        client = nodes.client
+        client.wait(lambda: client.servo.get('bag', '').endswith('readback'), WAIT,
+                    'the second servo to report')
+        request = joint_request(NAMES, (held + 0.01)[None, :], 1.5)
+        plan = _send(nodes, client.joints, request, len(client.plans))
+        _wait_until_executed(nodes, plan)
+        client.wait(lambda: client.servo.get('bag', '').endswith('readback') and int(
+            client.servo.get('samples_logged', 0)) > 1500, WAIT, 'the motion logged')
+    finally:
+        assert stop_node(servo) == 0
+    bag = tmp_path / 'readback'
     assert (bag / 'metadata.yaml').is_file()
     contents = read_messages(bag)
     assert not contents.truncated
@@ -673,9 +715,9 @@ def test_killed_servo_leaves_a_bag_readable_to_its_last_flush(nodes, tmp_path, c
     assert np.count_nonzero(np.isclose(steps, 1e-3, rtol=0, atol=1e-9)) > 0.9 * steps.size
     assert 'ends early' in capsys.readouterr().err
     from jerk_planner.cli import main
-    from rosbags.highlevel import AnyReader, AnyReaderError
+    from rosbags.highlevel import AnyReader
     # Without its metadata.yaml the killed bag is no bag to rosbags (nor to ros2 bag).
-    with pytest.raises(AnyReaderError):
+    with pytest.raises(FileNotFoundError, match='metadata'):
         with AnyReader([bag]):
             pass
     assert main(['recover', str(bag), '--out', str(tmp_path / 'recovered')]) == 0
@@ -711,6 +753,7 @@ def test_generated_bad_and_good_messages_never_break_the_node(nodes):
     joints = st.tuples(names, st.lists(st.lists(finite, min_size=5, max_size=7), min_size=1,
                                        max_size=4), st.sampled_from(['', 'base_link', 'map']))
     client = nodes.client
+    _settled(nodes)
 
     @settings(max_examples=25, deadline=None,
               suppress_health_check=[HealthCheck.function_scoped_fixture])

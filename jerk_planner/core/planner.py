@@ -28,10 +28,10 @@ The paper's SQP-F is, with casadi installed, SQP with an exact Hessian over h fo
 via points (:mod:`.dense_sqp`) and IPOPT on the full-space formulation for more
 (:mod:`.full_space`); otherwise, and as their fallback, scipy's SLSQP over h with exact
 gradients (the reduced formulation, here). Which of them runs for which problem, and in
-what order they fall back, is :mod:`.solver_policy`'s table. A request whose limits cannot all hold is a
-result, not an exception: it names the limit and joint that fail, the least ratio of peak
-to limit found at the requested T, and the minimum feasible T. Every returned plan is
-checked on dense samples at the servo period.
+what order they fall back, is :mod:`.solver_policy`'s table. A request whose limits cannot
+all hold is a result, not an exception: it names the limit and joint that fail, the least
+ratio of peak to limit found at the requested T, and the minimum feasible T. Every
+returned plan is checked on dense samples at the servo period.
 """
 from __future__ import annotations
 
