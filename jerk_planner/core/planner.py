@@ -48,7 +48,7 @@ from .constraints import exact_peaks, limit_ratio_jacobian, limit_ratios, Peaks
 from .objective import jerk_integral, jerk_integral_gradient
 from .problem import LIMIT_NAMES, Mode, Problem, ProblemError
 from .sampling import sample, sampled_peaks, Samples, within_limits
-from .solver_policy import MIN_TIME_STARTS, solvers
+from .solver_policy import MIN_TIME_STARTS, minimum_time_iterations, solvers
 from .spline import KnotSpline
 from .sqp import IntervalModel, minimize_sqp, Preempted, SolverOptions, SqpResult
 
@@ -702,10 +702,16 @@ def _solve_min_time(model, options):
         scaled = _scaled_shape(model)
         starts = {'scaled': lambda: scaled, 'feasible': feasible,
                   'uniform': lambda: np.full(scaled.size, scaled.sum() / scaled.size)}
-        for name in MIN_TIME_STARTS:
+        cap = minimum_time_iterations(problem)
+        # Each start under the policy's cap, then the first once more under the options'
+        # own, before the reduced solver.
+        attempts = [(name, cap) for name in MIN_TIME_STARTS]
+        if cap is not None:
+            attempts.append((MIN_TIME_STARTS[0], None))
+        for name, iterations in attempts:
             if starts[name]() is None or options.should_stop:
                 continue
-            found = _minimum_time_in_full_space(model, starts[name](), options)
+            found = _minimum_time_in_full_space(model, starts[name](), options, iterations)
             if found is not None:
                 return found
     if problem.boundary.is_at_rest:
@@ -749,8 +755,14 @@ def _shortest_feasible_iterate(model, h0, options):
     return best['intervals'], result
 
 
-def _minimum_time_in_full_space(model, start, options):
-    """Return IPOPT's minimum-time intervals and result from ``start``, or None if unverified."""
+def _minimum_time_in_full_space(model, start, options, cap=None):
+    """
+    Return IPOPT's minimum-time intervals and result from ``start``, or None if unverified.
+
+    ``cap``: at most this many iterations (None: the options' own).
+    """
+    if cap is not None:
+        options = replace(options, max_iterations=min(options.max_iterations, cap))
     result = _solve_in_casadi(model, start, options, jerk_weight=0.0, time_weight=1.0)
     if result is None or not result.converged or not _exactly_feasible(
             model.spline(result.intervals), model.problem):

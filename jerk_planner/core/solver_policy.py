@@ -24,7 +24,9 @@ fixed_time, up to :data:`DENSE_MAX_INTERVALS`      dense_sqp, full_space, reduce
 fixed_time, more intervals                        full_space, reduced, start
 fixed_time, a part of a long path (paper Eq. 11)  full_space, reduced, start (:func:`for_parts`)
 min_time                                          full_space from each of
-                                                  :data:`MIN_TIME_STARTS`, then reduced
+                                                  :data:`MIN_TIME_STARTS` (at most
+                                                  :data:`MIN_TIME_MAX_ITERATIONS` each),
+                                                  the first uncapped, then reduced
 time_jerk                                         full_space, reduced
 anchored timing, or finite differences            reduced
 ================================================  =============================================
@@ -51,6 +53,12 @@ from .sqp import SolverOptions
 #: 6 node requests where the scaled shape had not), and uniform intervals (one recorded
 #: node request where both failed and SLSQP had stayed 37x above the minimum).
 MIN_TIME_STARTS = ('scaled', 'feasible', 'uniform')
+#: IPOPT's iteration cap for each minimum-time start of a problem of up to
+#: :data:`DENSE_MAX_INTERVALS` intervals, the first start then running once more without
+#: it: a start that has not converged by then rarely does, and the next one is cheaper. On
+#: the 200 recorded node requests (test/data/node_requests), against one cap of 200: 184
+#: rather than 183 at the multi-start reference's T, p99 207 rather than 366 ms.
+MIN_TIME_MAX_ITERATIONS = 100
 #: Up to this many intervals, an ``extend_time`` request that may be infeasible solves its
 #: minimum time first: for a 4-pose request that costs about one fixed-time solve (26 ms
 #: median), against 30-300 ms for IPOPT to prove its T infeasible; on a long path the
@@ -92,3 +100,8 @@ def minimum_time_first(problem: Problem, scaled_time: float) -> bool:
     """Whether a fixed-time ``extend_time`` request solves its minimum time first."""
     return (problem.interval_count <= MIN_TIME_FIRST_MAX_INTERVALS
             and problem.execution_time < scaled_time)
+
+
+def minimum_time_iterations(problem: Problem) -> int | None:
+    """Return the iteration cap of one minimum-time start (None: the options' own)."""
+    return MIN_TIME_MAX_ITERATIONS if problem.interval_count <= DENSE_MAX_INTERVALS else None
