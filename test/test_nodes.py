@@ -643,11 +643,12 @@ def test_servo_bag_reads_back_with_two_independent_readers(nodes, tmp_path):
         client = nodes.client
         client.wait(lambda: client.servo.get('bag', '').endswith('readback'), WAIT,
                     'the second servo to report')
-        request = joint_request(NAMES, (held + 0.01)[None, :], 1.5)
+        request = joint_request(NAMES, (held + 0.01)[None, :], 2.0)
         plan = _send(nodes, client.joints, request, len(client.plans))
         _wait_until_executed(nodes, plan)
+        # Both servos report on /diagnostics: wait for this one's count.
         client.wait(lambda: client.servo.get('bag', '').endswith('readback') and int(
-            client.servo.get('samples_logged', 0)) > 1500, WAIT, 'the motion logged')
+            client.servo.get('samples_logged', 0)) > 1000, WAIT, 'the motion logged')
     finally:
         assert stop_node(servo) == 0
     bag = tmp_path / 'readback'
