@@ -14,6 +14,7 @@
 
 """The recorded minimum-time problems of the planner node (test/data/node_requests)."""
 
+import dataclasses
 from pathlib import Path
 
 from jerk_planner.cli import main
@@ -24,6 +25,7 @@ from jerk_planner.core.planner_settings import PlannerSettings
 from jerk_planner.core.poses import ros_parameters
 from jerk_planner.core.problem import Mode
 from jerk_planner.core.problem_file import load_problem, read_yaml
+from jerk_planner.core.request import MotionState
 from jerk_planner.core.spline import solve_spline
 from jerk_planner.resources import config_path
 import numpy as np
@@ -84,3 +86,42 @@ def test_recorded_minimum_time_plans_hold_their_limits_on_the_servo_samples(reco
                               (samples.accelerations, problem.limits.acceleration),
                               (samples.jerks, problem.limits.jerk)):
             assert np.all(np.abs(values) <= limit * (1 + 1e-9))
+
+
+def test_a_start_near_the_acceleration_limit_has_a_minimum_time():
+    problem = load_problem(Path(__file__).parent / 'data' / 'start_near_acceleration_limit.yaml')
+    result = plan(problem)
+    assert result.feasible, result.message
+    assert result.peaks.ratios.max() > 0.99
+
+
+def test_at_its_minimum_t_a_request_keeps_the_minimum_time_intervals_if_the_polish_fails(
+        monkeypatch):
+    """extend_time: the dense SQP may fail to lower the jerk there; IPOPT is not run for it."""
+    from jerk_planner.core import dense_sqp, full_space
+    from jerk_planner.core.request import plan_request
+    settings = PlannerSettings.from_parameters(ros_parameters(read_yaml(
+        config_path('stewart_platform.yaml'))))
+    problem = load_problem(RECORDED[1])
+    start = MotionState(problem.waypoints[0], problem.boundary.start_velocity,
+                        problem.boundary.start_acceleration)
+    unconverged = dense_sqp.solve_dense
+
+    def failing(*args, **kwargs):
+        return dataclasses.replace(unconverged(*args, **kwargs), converged=False)
+    fixed_time_solves = []
+    solve_full_space = full_space.solve_full_space
+
+    def counted(problem, start, margin, jerk_weight=1.0, time_weight=0.0, **kwargs):
+        fixed_time_solves.append(time_weight == 0)
+        return solve_full_space(problem, start, margin, jerk_weight, time_weight, **kwargs)
+    monkeypatch.setattr(dense_sqp, 'solve_dense', failing)
+    monkeypatch.setattr(full_space, 'solve_full_space', counted)
+    plan(problem)
+    minimum_time_phase = sum(fixed_time_solves)
+    fixed_time_solves.clear()
+    result = plan_request(settings, problem.waypoints[1:], start=start,
+                          cycle=settings.instruction_cycle)
+    assert result.feasible and 'at the minimum-time intervals' in result.message, result.message
+    # Those of the minimum time's servo-grid step only, none for the polish.
+    assert sum(fixed_time_solves) == minimum_time_phase

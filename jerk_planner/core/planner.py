@@ -476,7 +476,8 @@ def _solve_in_casadi(model, h0, options, jerk_weight=1.0, time_weight=0.0):
         dense = dense_sqp.solve_dense(problem, model.spline(h0), SOLVER_MARGIN,
                                       max_iterations=min(options.max_iterations,
                                                          dense_sqp.MAX_ITERATIONS))
-        if dense.converged and _exactly_feasible(model.spline(dense.intervals), problem):
+        if (dense.converged and _exactly_feasible(model.spline(dense.intervals), problem)) or (
+                not options.fall_back):
             return dense
         logger.info('dense SQP ended with %s; solving in full space', dense.message)
 
@@ -701,7 +702,8 @@ def _solve_min_time(model, options):
     if 'full_space' in solvers(problem, options, free_time=True):
         scaled = _scaled_shape(model)
         starts = {'scaled': lambda: scaled, 'feasible': feasible,
-                  'uniform': lambda: np.full(scaled.size, scaled.sum() / scaled.size)}
+                  'uniform': lambda: np.full(scaled.size, scaled.sum() / scaled.size),
+                  'half': lambda: scaled / 2}
         cap = minimum_time_iterations(problem)
         # Each start under the policy's cap, then the first once more under the options'
         # own, before the reduced solver.

@@ -29,7 +29,8 @@ import math
 import numpy as np
 
 from .parts import plan_in_parts
-from .planner import Plan, plan, PlanStatus, proportional_intervals, scaled_feasible_time
+from .planner import (evaluate, Plan, plan, PlanStatus, proportional_intervals,
+                      scaled_feasible_time)
 from .problem import (Anchoring, Boundary, check_travel_time, check_waypoints, Mode, Problem,
                       ProblemError)
 from .solver_policy import minimum_time_first
@@ -284,11 +285,28 @@ def _extended(problem, settings, options, fastest):
     Plan at the requested T or the minimum feasible one, whichever is longer.
 
     That T is rounded up to the servo period (and raised by 1 % steps while the limits do
-    not hold there); the minimum-time intervals start the fixed-time solve.
+    not hold there); the minimum-time intervals start the fixed-time solve. At the minimum
+    T itself (on the servo grid, where those intervals meet every limit) only the first
+    solver of the policy polishes them: where it fails, IPOPT would take some 30 ms to
+    lower the jerk integral by about 1 % (median of the recorded node requests), so the
+    minimum-time intervals are the plan.
     """
     duration = problem.execution_time
     minimum = fastest.execution_time
     extended = max(_round_up(minimum, settings.servo_period), duration)
+    if math.isclose(extended, minimum, rel_tol=0, abs_tol=1e-12):
+        fixed = replace(problem, execution_time=extended)
+        retry = plan(fixed, initial_intervals=fastest.spline.intervals,
+                     options=replace(options, fall_back=False, diagnose_infeasible=False))
+        if not (retry.feasible and retry.converged):
+            kept = evaluate(fixed, fastest.spline.intervals)
+            retry = replace(kept, solver=fastest.solver, converged=fastest.converged,
+                            message=f'fixed_time T={extended:g} s at the minimum-time '
+                                    f'intervals ({retry.solver} did not lower their jerk '
+                                    f'integral), {kept.message.split(", ", 1)[1]}')
+        return replace(retry, message=f'extended T from {duration:g} s to {extended:g} s '
+                                      f'(minimum feasible): {retry.message}',
+                       min_feasible_time=minimum)
     while True:
         retry = plan(replace(problem, execution_time=extended),
                      initial_intervals=fastest.spline.intervals, options=options)

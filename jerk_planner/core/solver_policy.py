@@ -50,9 +50,11 @@ from .sqp import SolverOptions
 
 #: Starts of IPOPT's minimum time, in order, until one is verified: the proportional shape
 #: (paper Eq. 20) scaled in time, a start that meets every limit (it converged in 4 of the
-#: 6 node requests where the scaled shape had not), and uniform intervals (one recorded
-#: node request where both failed and SLSQP had stayed 37x above the minimum).
-MIN_TIME_STARTS = ('scaled', 'feasible', 'uniform')
+#: 6 node requests where the scaled shape had not), uniform intervals (one recorded node
+#: request where both failed and SLSQP had stayed 37x above the minimum), and the scaled
+#: shape at half its T (a request starting at 0.96 x the acceleration limit, where the
+#: others failed and no feasible start exists for SLSQP: the request had been refused).
+MIN_TIME_STARTS = ('scaled', 'feasible', 'uniform', 'half')
 #: IPOPT's iteration cap for each minimum-time start of a problem of up to
 #: :data:`DENSE_MAX_INTERVALS` intervals, the first start then running once more without
 #: it: a start that has not converged by then rarely does, and the next one is cheaper. On

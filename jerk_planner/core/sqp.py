@@ -87,6 +87,10 @@ class SolverOptions:
         A ``time.perf_counter()`` reading after which every SLSQP run stops at its latest
         iterate (and a run that starts later returns its start at once); the planner then
         verifies that iterate like any other, so a late answer is never an unverified one.
+    fall_back : bool
+        Whether a solver that fails hands over to the next of the policy's table
+        (:mod:`.solver_policy`); False: the first solver's verified iterate, or the start
+        intervals (a polish of intervals that already meet every limit).
     preempted : callable or None
         Returns True once the plan is no longer wanted (a newer request arrived): every
         solver stops at its next iteration, as past the deadline, and
@@ -109,6 +113,7 @@ class SolverOptions:
     diagnose_infeasible: bool = True
     deadline: float | None = None
     formulation: str = 'auto'
+    fall_back: bool = True
     preempted: Callable[[], bool] | None = None
 
     def __post_init__(self):
