@@ -100,14 +100,17 @@ def _settled(nodes):
         _send(nodes, client.joints, joint_request(NAMES, np.vstack([home + 0.001, home]), 1.5),
               0)
     else:
-        # The planner's command may be home already where the newest message on the
-        # topic is not its plan (a test publishes its own): it then has nothing to plan.
+        # From rest: planned from a motion, the way home can overshoot the stroke range
+        # (and be refused). The planner's command may be home already where the newest
+        # message on the topic is not its plan (a test publishes its own): it then has
+        # nothing to plan.
+        _wait_until_executed(nodes, client.plans[-1])
         plans, answers = len(client.plans), len(client.planner_messages)
         send_until_acknowledged(client, client.joints, joint_request(NAMES, home[None, :], 1.5),
                                 WAIT)
-        client.wait(lambda: len(client.plans) > plans or any(
+        assert wait_until(lambda: len(client.plans) > plans or any(
             'nothing to plan' in m for m in client.planner_messages[answers:]), WAIT,
-            'a plan home, or the answer that the command is there')
+            client.spin), client.planner_messages[answers:]
     _wait_until_executed(nodes, client.plans[-1])
     return home
 
@@ -643,12 +646,22 @@ def test_servo_bag_reads_back_with_two_independent_readers(nodes, tmp_path):
         client = nodes.client
         client.wait(lambda: client.servo.get('bag', '').endswith('readback'), WAIT,
                     'the second servo to report')
-        request = joint_request(NAMES, (held + 0.01)[None, :], 2.0)
-        plan = _send(nodes, client.joints, request, len(client.plans))
-        _wait_until_executed(nodes, plan)
-        # Both servos report on /diagnostics: wait for this one's count.
-        client.wait(lambda: client.servo.get('bag', '').endswith('readback') and int(
-            client.servo.get('samples_logged', 0)) > 1000, WAIT, 'the motion logged')
+
+        def logged():
+            # Both servos report on /diagnostics: this one's count.
+            return client.servo.get('bag', '').endswith('readback') and int(
+                client.servo.get('samples_logged', 0)) > 1000
+
+        # A plan published before the planner has discovered this servo reaches it only
+        # when latched, after its end (seen with 2.8 s of discovery): move again.
+        for offset in (0.01, 0.0, 0.01):
+            plan = _send(nodes, client.joints,
+                         joint_request(NAMES, (held + offset)[None, :], 2.0),
+                         len(client.plans))
+            _wait_until_executed(nodes, plan)
+            if wait_until(logged, 2.0, client.spin):
+                break
+        assert logged(), client.servo
     finally:
         assert stop_node(servo) == 0
     bag = tmp_path / 'readback'
