@@ -482,7 +482,13 @@ def test_replanning_mid_motion_keeps_the_command_continuous(nodes):
     nodes.client.wait(lambda: int(nodes.client.servo.get('samples_logged', 0)) > logged + 300,
                       WAIT, 'the servo to execute part of the first plan')
     target = np.array([[0.02, 0.0, 0.0, 0.0, 0.0, -0.02]])
-    second = _send(nodes, nodes.client.joints, joint_request(names, target, 1.0), plans + 1)
+    client = nodes.client
+    send_until_acknowledged(client, client.joints, joint_request(names, target, 1.0), WAIT)
+    client.wait(lambda: np.allclose(client.plans[-1].points[-1].positions, target[0]), WAIT,
+                'the plan to the target')
+    # The plan it took over from: the first request's, or a plan of it again where the
+    # request was sent twice (no acknowledgement within 2 s, under load).
+    second, first = client.plans[-1], client.plans[-2]
     switch = (second.header.stamp.sec - first.header.stamp.sec) * 10**9 + (
         second.header.stamp.nanosec - first.header.stamp.nanosec)
     old, new = _points(first), _points(second)
