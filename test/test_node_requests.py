@@ -88,11 +88,19 @@ def test_recorded_minimum_time_plans_hold_their_limits_on_the_servo_samples(reco
             assert np.all(np.abs(values) <= limit * (1 + 1e-9))
 
 
-def test_a_start_near_the_acceleration_limit_has_a_minimum_time():
-    problem = load_problem(Path(__file__).parent / 'data' / 'start_near_acceleration_limit.yaml')
-    result = plan(problem)
-    assert result.feasible, result.message
-    assert result.peaks.ratios.max() > 0.99
+REFUSED = sorted((Path(__file__).parent / 'data' / 'refused_requests').glob('*.yaml'))
+
+
+@pytest.mark.parametrize('path', REFUSED, ids=[path.stem for path in REFUSED])
+def test_node_requests_once_refused_have_a_minimum_time_with_a_limit_active(path):
+    """Each file says how the request had been refused (every start failed, or T was 7-32x)."""
+    problem = load_problem(path)
+    intervals = minimum_time_intervals(problem)
+    assert intervals is not None
+    peaks = exact_peaks(solve_spline(problem.waypoints, intervals, problem.boundary),
+                        problem.limits)
+    assert 1 - 1e-6 < peaks.ratios.max() <= 1.0
+    assert intervals.sum() < 0.5
 
 
 def test_at_its_minimum_t_a_request_keeps_the_minimum_time_intervals_if_the_polish_fails(

@@ -48,7 +48,8 @@ from .constraints import exact_peaks, limit_ratio_jacobian, limit_ratios, Peaks
 from .objective import jerk_integral, jerk_integral_gradient
 from .problem import LIMIT_NAMES, Mode, Problem, ProblemError
 from .sampling import sample, sampled_peaks, Samples, within_limits
-from .solver_policy import MIN_TIME_STARTS, minimum_time_iterations, solvers
+from .solver_policy import (MIN_TIME_STARTS, MIN_TIME_UNCAPPED_STARTS, minimum_time_iterations,
+                            solvers)
 from .spline import KnotSpline
 from .sqp import IntervalModel, minimize_sqp, Preempted, SolverOptions, SqpResult
 
@@ -703,13 +704,13 @@ def _solve_min_time(model, options):
         scaled = _scaled_shape(model)
         starts = {'scaled': lambda: scaled, 'feasible': feasible,
                   'uniform': lambda: np.full(scaled.size, scaled.sum() / scaled.size),
-                  'half': lambda: scaled / 2}
+                  'half': lambda: scaled / 2, 'quarter': lambda: scaled / 4}
         cap = minimum_time_iterations(problem)
-        # Each start under the policy's cap, then the first once more under the options'
-        # own, before the reduced solver.
+        # Each start under the policy's cap, then again under the options' own, before the
+        # reduced solver.
         attempts = [(name, cap) for name in MIN_TIME_STARTS]
         if cap is not None:
-            attempts.append((MIN_TIME_STARTS[0], None))
+            attempts += [(name, None) for name in MIN_TIME_UNCAPPED_STARTS]
         for name, iterations in attempts:
             if starts[name]() is None or options.should_stop:
                 continue

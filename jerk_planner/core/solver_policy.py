@@ -26,7 +26,7 @@ fixed_time, a part of a long path (paper Eq. 11)  full_space, reduced, start (:f
 min_time                                          full_space from each of
                                                   :data:`MIN_TIME_STARTS` (at most
                                                   :data:`MIN_TIME_MAX_ITERATIONS` each),
-                                                  the first uncapped, then reduced
+                                                  some again uncapped, then reduced
 time_jerk                                         full_space, reduced
 anchored timing, or finite differences            reduced
 ================================================  =============================================
@@ -53,13 +53,20 @@ from .sqp import SolverOptions
 #: 6 node requests where the scaled shape had not), uniform intervals (one recorded node
 #: request where both failed and SLSQP had stayed 37x above the minimum), and the scaled
 #: shape at half its T (a request starting at 0.96 x the acceleration limit, where the
-#: others failed and no feasible start exists for SLSQP: the request had been refused).
-MIN_TIME_STARTS = ('scaled', 'feasible', 'uniform', 'half')
+#: others failed and no feasible start exists for SLSQP: the request had been refused) and
+#: at a quarter of it.
+MIN_TIME_STARTS = ('scaled', 'feasible', 'uniform', 'half', 'quarter')
+#: The starts tried once more without the cap where every capped one failed. Where these
+#: failed too, SLSQP from a feasible start had ended 7-32x above the minimum with no limit
+#: active (1.96 s and 10.7 s for 4-pose requests whose minimum is 0.275 and 0.336 s,
+#: test/data/refused_requests), and the plan then left the stroke range and was refused.
+MIN_TIME_UNCAPPED_STARTS = ('scaled', 'half', 'quarter')
 #: IPOPT's iteration cap for each minimum-time start of a problem of up to
-#: :data:`DENSE_MAX_INTERVALS` intervals, the first start then running once more without
-#: it: a start that has not converged by then rarely does, and the next one is cheaper. On
-#: the 200 recorded node requests (test/data/node_requests), against one cap of 200: 184
-#: rather than 183 at the multi-start reference's T, p99 207 rather than 366 ms.
+#: :data:`DENSE_MAX_INTERVALS` intervals, some starts then running once more without it
+#: (:data:`MIN_TIME_UNCAPPED_STARTS`): a start that has not converged by then rarely does,
+#: and the next one is cheaper. On the 200 recorded node requests (test/data/node_requests),
+#: against one cap of 200: 184 rather than 183 at the multi-start reference's T, p99 207
+#: rather than 366 ms in one pair of runs (the same iterations in every run).
 MIN_TIME_MAX_ITERATIONS = 100
 #: Up to this many intervals, an ``extend_time`` request that may be infeasible solves its
 #: minimum time first: for a 4-pose request that costs about one fixed-time solve (26 ms
