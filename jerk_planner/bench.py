@@ -386,6 +386,7 @@ def _latency_rows(requests: int, arguments):
     from trajectory_msgs.msg import JointTrajectory
     from .core.poses import load_platform
     from .demo import pose_request, send_until_acknowledged
+    from .launch import wait_until
     from .planner_node import TRAJECTORY_QOS
     geometry = load_platform(config_path('stewart_platform.yaml'))
     rows = []
@@ -399,7 +400,7 @@ def _latency_rows(requests: int, arguments):
         send_until_acknowledged(client, client.poses, home, 30.0)
         rng = np.random.default_rng(0)
         for count in (4, 100):
-            latencies = []
+            latencies, refused = [], []
             for index in range(requests):
                 amplitude = np.radians(rng.uniform(1, 3)) * (-1) ** index
                 roll = amplitude * np.sin(np.linspace(0, np.pi / 2, count + 1)[1:])
@@ -408,11 +409,14 @@ def _latency_rows(requests: int, arguments):
                 answers, received = len(client.planner_messages), len(arrivals)
                 started = time.perf_counter()
                 client.poses.publish(pose_request(positions, quaternions))
-                client.wait(lambda: len(arrivals) > received, 60.0, 'a plan')
-                latencies.append(arrivals[-1] - started)
                 client.wait(lambda: len(client.planner_messages) > answers, 60.0,
                             "the plan's diagnostics")
-            rows.append({'poses': count, 'requests': requests,
+                # A refused request has no plan: it is counted, not timed.
+                if not wait_until(lambda: len(arrivals) > received, 5.0, client.spin):
+                    refused.append(client.planner_messages[-1])
+                    continue
+                latencies.append(arrivals[-1] - started)
+            rows.append({'poses': count, 'requests': requests, 'refused': refused,
                          'p50_ms': float(np.percentile(latencies, 50) * 1e3),
                          'p99_ms': float(np.percentile(latencies, 99) * 1e3),
                          'max_ms': float(np.max(latencies) * 1e3)})
@@ -667,8 +671,8 @@ def _sections(args):
            'messages', messages)
     latency = latency_rows(args.latency_requests)
     yield ('Node latency: PoseArray published -> JointTrajectory received (DDS, localhost)',
-           ['timing', 'poses', 'requests', 'p50 [ms]', 'p99 [ms]', 'max [ms]'],
-           [[r['timing'], r['poses'], r['requests'], f"{r['p50_ms']:.1f}",
+           ['timing', 'poses', 'requests', 'refused', 'p50 [ms]', 'p99 [ms]', 'max [ms]'],
+           [[r['timing'], r['poses'], r['requests'], len(r['refused']), f"{r['p50_ms']:.1f}",
              f"{r['p99_ms']:.1f}", f"{r['max_ms']:.1f}"] for r in latency],
            'latency', latency)
     services = service_rows()
