@@ -316,7 +316,7 @@ def build_parser():
                          '<bag>_recovered beside it)')
     recover.set_defaults(run=command_recover)
     record = commands.add_parser('record-requests', help="write the planner node's own "
-                                 'minimum-time problems of a seeded roll session as files')
+                                 'minimum-time problems of seeded roll requests as files')
     record.add_argument('--params-file', default=str(config_path('stewart_platform.yaml')),
                         metavar='YAML', help='planner parameters with a platform')
     record.add_argument('--count', type=int, default=200, help='requests (default 200)')
