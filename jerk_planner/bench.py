@@ -382,10 +382,9 @@ def _running_nodes(arguments, servo=False):
 
 def _latency_rows(requests: int, arguments):
     """:func:`latency_rows` for one planner started with ``arguments``."""
-    from scipy.spatial.transform import Rotation
     from trajectory_msgs.msg import JointTrajectory
     from .core.poses import load_platform
-    from .demo import pose_request, send_until_acknowledged
+    from .demo import pose_request, roll_request, send_until_acknowledged
     from .launch import wait_until
     from .planner_node import TRAJECTORY_QOS
     geometry = load_platform(config_path('stewart_platform.yaml'))
@@ -402,13 +401,12 @@ def _latency_rows(requests: int, arguments):
         for count in (4, 100):
             latencies, refused = [], []
             for index in range(requests):
-                amplitude = np.radians(rng.uniform(1, 3)) * (-1) ** index
-                roll = amplitude * np.sin(np.linspace(0, np.pi / 2, count + 1)[1:])
-                quaternions = Rotation.from_euler('x', roll[:, None]).as_quat()
-                positions = np.tile(geometry.home_position, (count, 1))
+                amplitude = rng.uniform(1, 3) * (-1) ** index
+                request = roll_request(geometry, amplitude * np.sin(
+                    np.linspace(0, np.pi / 2, count + 1)[1:]))
                 answers, received = len(client.planner_messages), len(arrivals)
                 started = time.perf_counter()
-                client.poses.publish(pose_request(positions, quaternions))
+                client.poses.publish(request)
                 client.wait(lambda: len(client.planner_messages) > answers, 60.0,
                             "the plan's diagnostics")
                 # A refused request has no plan: it is counted, not timed.
@@ -444,21 +442,17 @@ def service_rows(seconds: float = 10.0):
     from geometry_msgs.msg import PoseArray
     from rcl_interfaces.srv import GetParameters
     from rclpy.executors import SingleThreadedExecutor
-    from scipy.spatial.transform import Rotation
     from std_srvs.srv import Trigger
     from trajectory_msgs.msg import JointTrajectory
     from .core.poses import load_platform
-    from .demo import pose_request, send_until_acknowledged
+    from .demo import roll_request, send_until_acknowledged
     from .launch import wait_until
     from .planner_node import TRAJECTORY_QOS
     geometry = load_platform(config_path('stewart_platform.yaml'))
 
-    def poses(degrees):
-        quaternions = Rotation.from_euler('x', np.radians(degrees)[:, None]).as_quat()
-        return pose_request(np.tile(geometry.home_position, (len(degrees), 1)), quaternions)
-
-    long_request = poses(3 * np.sin(np.linspace(0, 20 * np.pi, 2000)))
-    short_requests = [poses(np.linspace(0.5, 2.0, 4) * (-1) ** i) for i in range(2)]
+    long_request = roll_request(geometry, 3 * np.sin(np.linspace(0, 20 * np.pi, 2000)))
+    short_requests = [roll_request(geometry, np.linspace(0.5, 2.0, 4) * (-1) ** i)
+                      for i in range(2)]
     rows = []
     with _running_nodes(['-p', "state_topic:=''"]) as (client, _):
         send_until_acknowledged(client, client.poses, short_requests[0], 30.0)

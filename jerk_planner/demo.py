@@ -203,6 +203,13 @@ def stream_poses(client, publisher, messages, cycle):
     return sent
 
 
+def roll_request(geometry, degrees):
+    """Build a PoseArray at the home position rolled about x by each of ``degrees``."""
+    from scipy.spatial.transform import Rotation
+    quaternions = Rotation.from_euler('x', np.radians(degrees)[:, None]).as_quat()
+    return pose_request(np.tile(geometry.home_position, (len(degrees), 1)), quaternions)
+
+
 def roll_stream(geometry, start_deg, end_deg, count):
     """Build a pose stream rolling about x from ``start_deg`` to ``end_deg`` (smoothstep)."""
     from scipy.spatial.transform import Rotation

@@ -27,7 +27,7 @@ import subprocess
 from jerk_planner.core.poses import load_platform, poses_from_mapping
 from jerk_planner.core.problem_file import read_yaml
 from jerk_planner.core.stewart import strokes
-from jerk_planner.demo import joint_request, pose_request
+from jerk_planner.demo import joint_request, pose_request, roll_request
 from jerk_planner.launch import isolated_environment, start_node, stop_node, wait_until
 from jerk_planner.resources import config_path
 import numpy as np
@@ -355,10 +355,7 @@ def test_a_real_drives_joint_states_name_the_mismatch_and_count_noise_as_rest(tm
 
 def _roll_poses(degrees):
     """Return a PoseArray rolling about x at the home position, a pose per angle (deg)."""
-    from scipy.spatial.transform import Rotation
-    geometry = load_platform(PARAMS)
-    quaternions = Rotation.from_euler('x', np.radians(degrees)[:, None]).as_quat()
-    return pose_request(np.tile(geometry.home_position, (len(degrees), 1)), quaternions)
+    return roll_request(load_platform(PARAMS), degrees)
 
 
 def _duration(plan):

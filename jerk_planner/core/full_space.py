@@ -64,8 +64,9 @@ INFEASIBLE = 'Infeasible_Problem_Detected'
 
 
 @functools.lru_cache(maxsize=1)
+@functools.cache
 def available() -> bool:
-    """Whether casadi (and with it IPOPT) is installed."""
+    """Whether casadi (and with it IPOPT) is installed (asked once: every solve asks)."""
     return importlib.util.find_spec('casadi') is not None
 
 

@@ -295,29 +295,33 @@ def _extended(problem, settings, options, fastest):
     minimum = fastest.execution_time
     extended = max(_round_up(minimum, settings.servo_period), duration)
     if math.isclose(extended, minimum, rel_tol=0, abs_tol=1e-12):
-        fixed = replace(problem, execution_time=extended)
-        retry = plan(fixed, initial_intervals=fastest.spline.intervals,
-                     options=replace(options, fall_back=False, diagnose_infeasible=False))
-        if not (retry.feasible and retry.converged):
-            kept = evaluate(fixed, fastest.spline.intervals)
-            retry = replace(kept, solver=fastest.solver, converged=fastest.converged,
-                            message=f'fixed_time T={extended:g} s at the minimum-time '
-                                    f'intervals ({retry.solver} did not lower their jerk '
-                                    f'integral), {kept.message.split(", ", 1)[1]}')
-        return replace(retry, message=f'extended T from {duration:g} s to {extended:g} s '
-                                      f'(minimum feasible): {retry.message}',
-                       min_feasible_time=minimum)
-    while True:
-        retry = plan(replace(problem, execution_time=extended),
-                     initial_intervals=fastest.spline.intervals, options=options)
-        if retry.feasible or extended > 4 * minimum or options.should_stop:
-            break
-        extended = _round_up(extended * 1.01, settings.servo_period)
+        retry = _polished(replace(problem, execution_time=extended), options, fastest)
+    else:
+        while True:
+            retry = plan(replace(problem, execution_time=extended),
+                         initial_intervals=fastest.spline.intervals, options=options)
+            if retry.feasible or extended > 4 * minimum or options.should_stop:
+                break
+            extended = _round_up(extended * 1.01, settings.servo_period)
     if extended == duration:
         return replace(retry, min_feasible_time=minimum)
     return replace(retry, message=f'extended T from {duration:g} s to {extended:g} s '
                                   f'(minimum feasible): {retry.message}',
                    min_feasible_time=minimum)
+
+
+def _polished(problem, options, fastest):
+    """Return the jerk optimum from the minimum-time intervals at their own T, or them."""
+    retry = plan(problem, initial_intervals=fastest.spline.intervals,
+                 options=replace(options, fall_back=False, diagnose_infeasible=False))
+    if retry.feasible and retry.converged:
+        return retry
+    kept = evaluate(problem, fastest.spline.intervals)
+    v, a, j = kept.peak_ratios
+    return replace(kept, solver=fastest.solver, converged=fastest.converged,
+                   message=f'fixed_time T={problem.execution_time:g} s at the minimum-time '
+                           f'intervals ({retry.solver} did not lower their jerk integral), '
+                           f'peak ratios v {v:.3f}, a {a:.3f}, j {j:.3f}')
 
 
 def check_strokes(result: Plan, settings) -> Plan:
