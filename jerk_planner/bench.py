@@ -220,7 +220,10 @@ NODE_REQUESTS = Path(__file__).resolve().parent.parent / 'test' / 'data' / 'node
 REFERENCE_STARTS = 12
 #: A fixed-time request at this multiple of the reference's minimum T.
 FIXED_TIME_FACTOR = 1.02
-FORMULATIONS = {'default': SolverOptions(), 'reduced': REDUCED}
+#: The node-request rows' formulations: the default, IPOPT in full space without the dense
+#: SQP in front, and reduced SLSQP.
+FORMULATIONS = {'default': SolverOptions(), 'full_space': SolverOptions(formulation='full_space'),
+                'reduced': REDUCED}
 
 
 def reference_minimum_time(problem: Problem, seed: int = 0) -> np.ndarray:
@@ -644,17 +647,20 @@ def _sections(args):
              f"{r['toppra_s']:.4g}", f"{r['toppra_peak_jerk_ratio']:.3g}"] for r in minimum],
            'minimum_time', minimum)
     requests = node_request_rows(count=args.node_requests)
+    default = {r['load']: r for r in requests if r['formulation'] == 'default'}
     yield ("The node's own requests (test/data/node_requests: moving starts, reversals, "
            'T near its minimum): min_time and fixed_time at 1.02 x the minimum, against a '
            'multi-start reference; quiet and with one busy process per core',
-           ['formulation', 'load', 'min_time p50 / p99 / max [ms]', 'T at the reference',
-            'worst T / reference', 'fixed_time p50 / p99 / max [ms]',
-            'objective at the reference'],
+           ['formulation', 'load', 'min_time p50 / p99 / max [ms]', 'p50 / default p50',
+            'T at the reference', 'worst T / reference', 'fixed_time p50 / p99 / max [ms]',
+            'p50 / default p50', 'objective at the reference'],
            [[r['formulation'], r['load'],
              ' / '.join(f'{v:.1f}' for v in r['min_time_ms'].values()),
+             f"{r['min_time_ms']['p50'] / default[r['load']]['min_time_ms']['p50']:.1f}x",
              f"{r['min_time_at_reference']} of {r['problems']}",
              f"{r['min_time_worst_ratio']:.2f} (request {r['min_time_worst_request']})",
              ' / '.join(f'{v:.1f}' for v in r['fixed_time_ms'].values()),
+             f"{r['fixed_time_ms']['p50'] / default[r['load']]['fixed_time_ms']['p50']:.1f}x",
              f"{r['fixed_time_at_reference']} of {r['problems']}"] for r in requests],
            'node_requests', requests)
     messages = message_rows(args.repeats)

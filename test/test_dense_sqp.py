@@ -13,10 +13,13 @@
 # limitations under the License.
 
 """The dense SQP (reduced problem, exact Hessian) solves the same problem as the others (#6)."""
+from pathlib import Path
 
 from jerk_planner.core import dense_sqp, full_space
+from jerk_planner.core.constraints import exact_peaks
 from jerk_planner.core.planner import (plan, PlanStatus, prepare_solvers,
-                                       proportional_intervals, SOLVER_MARGIN)
+                                       proportional_intervals, scaled_feasible_time,
+                                       SOLVER_MARGIN)
 from jerk_planner.core.problem import Boundary
 from jerk_planner.core.problem_file import load_problem
 from jerk_planner.core.spline import solve_spline
@@ -112,3 +115,20 @@ def test_prepared_solvers_are_the_ones_a_plan_then_uses():
     assert plan(problem).status is PlanStatus.OK
     used = dense_sqp._solver.cache_info()
     assert used.currsize == 1 and used.hits == built.hits + 1
+
+
+def test_a_minimum_time_whose_step_vanished_at_a_vertex_is_converged():
+    """Recorded node request 10: the SQP stalls on its nearly parallel jerk rows, at its T."""
+    problem = load_problem(Path(__file__).parent / 'data' / 'node_requests' /
+                           'request_010.yaml')
+    shape = proportional_intervals(problem)
+    start = shape * scaled_feasible_time(problem, shape) / 2
+    result = dense_sqp.solve_dense(problem, solve_spline(problem.waypoints, start,
+                                                         problem.boundary),
+                                   SOLVER_MARGIN, jerk_weight=0.0, time_weight=1.0)
+    assert result.message == dense_sqp.STALLED and result.converged
+    ratios = exact_peaks(solve_spline(problem.waypoints, result.intervals, problem.boundary),
+                         problem.limits).ratios.max()
+    assert 1 - 1e-6 < ratios <= 1.0
+    ipopt = plan(problem, options=FULL_SPACE)
+    assert result.intervals.sum() == pytest.approx(ipopt.execution_time, abs=problem.servo_period)

@@ -27,6 +27,7 @@ from jerk_planner.core.problem import Mode
 from jerk_planner.core.problem_file import load_problem, read_yaml
 from jerk_planner.core.request import MotionState
 from jerk_planner.core.spline import solve_spline
+from jerk_planner.core.sqp import SolverOptions
 from jerk_planner.resources import config_path
 import numpy as np
 import pytest
@@ -86,6 +87,22 @@ def test_recorded_minimum_time_plans_hold_their_limits_on_the_servo_samples(reco
                               (samples.accelerations, problem.limits.acceleration),
                               (samples.jerks, problem.limits.jerk)):
             assert np.all(np.abs(values) <= limit * (1 + 1e-9))
+
+
+def test_the_dense_sqp_minimum_time_is_ipopts_on_the_recorded_requests(recorded):
+    """The dense SQP answers most of them, each at IPOPT's T or below (one servo period)."""
+    dense = 0
+    for index, problem in list(enumerate(recorded))[::4]:
+        result = plan(problem)
+        assert result.feasible and result.converged, f'request {index}: {result.message}'
+        if result.solver != 'dense_sqp':
+            continue
+        dense += 1
+        ipopt = plan(problem, options=SolverOptions(formulation='full_space'))
+        assert ipopt.solver == 'full_space'
+        assert result.execution_time <= ipopt.execution_time + problem.servo_period * (
+            1 + 1e-9), f'request {index}'
+    assert dense >= 45
 
 
 REFUSED = sorted((Path(__file__).parent / 'data' / 'refused_requests').glob('*.yaml'))

@@ -35,7 +35,8 @@ def test_the_table_by_problem_class():
     assert SMALL.interval_count == dense_sqp.DENSE_MAX_INTERVALS
     assert solvers(SMALL, auto) == ('dense_sqp', 'full_space', 'reduced')
     assert solvers(LARGE, auto) == ('full_space', 'reduced')
-    assert solvers(SMALL, auto, free_time=True) == ('full_space', 'reduced')
+    assert solvers(SMALL, auto, 'min_time') == ('dense_sqp', 'full_space', 'reduced')
+    assert solvers(SMALL, auto, 'time_jerk') == ('full_space', 'reduced')
     assert solvers(LARGE, SolverOptions(formulation='dense_sqp'))[0] == 'dense_sqp'
     assert solvers(SMALL, SolverOptions(formulation='full_space'))[0] == 'full_space'
     anchored = replace(SMALL, anchoring=Anchoring(
@@ -50,7 +51,8 @@ def test_the_table_by_problem_class():
 @pytest.mark.parametrize('problem, options, expected', [
     (SMALL, SolverOptions(), 'dense_sqp'),
     (LARGE, SolverOptions(), 'full_space'),
-    (replace(SMALL, mode=Mode.MIN_TIME, execution_time=None), SolverOptions(), 'full_space'),
+    (replace(SMALL, mode=Mode.MIN_TIME, execution_time=None), SolverOptions(), 'dense_sqp'),
+    (replace(LARGE, mode=Mode.MIN_TIME, execution_time=None), SolverOptions(), 'full_space'),
     (SMALL, SolverOptions(finite_differences=True), 'reduced'),
     (SMALL, SolverOptions(formulation='reduced'), 'reduced'),
 ])

@@ -26,6 +26,11 @@ an exact Hessian of the Lagrangian in place of a quasi-Newton one: on the paper'
 converges in 6-7 iterations and 0.8 ms, where IPOPT in full space (:mod:`.full_space`)
 takes 13 iterations and 4.4 ms, most of it IPOPT's own overhead per iteration.
 
+The same solver minimises T (``time_weight``, the minimum time of paper Eq. 13 with T
+free): on the node's own requests (test/data/node_requests) its optimum is a vertex, as many
+active limit rows as intervals, and the SQP reaches it in about 8 iterations where IPOPT
+takes about 26.
+
 The rows are the ones of :mod:`.constraints` and :mod:`.full_space`: velocity at the
 interior knots (Eq. 16) and at each interval's stationary point (Eq. 17), acceleration at the
 interior knots (Eq. 18) and the jerk of each interval (Eq. 19), each divided by its limit.
@@ -50,6 +55,8 @@ DENSE_MAX_INTERVALS = 16
 MAX_ITERATIONS = 40
 #: How a plan names this formulation (:attr:`.planner.Plan.solver`).
 SOLVER = 'dense_sqp'
+#: casadi's status when the SQP step vanished before the dual tolerance was met.
+STALLED = 'Search_Direction_Becomes_Too_Small'
 #: Backtracking steps of the line search (casadi's default, 3, took failed steps anyway and
 #: solved 14 of those 40 node requests; 10 solves 38).
 LINE_SEARCH_STEPS = 10
@@ -114,7 +121,8 @@ def _solver(interval_count: int, joint_count: int, max_iterations: int, toleranc
     Build the SQP solver for one problem size, once: the problem's data come as parameters.
 
     Parameters p: the via points (column-major), start and end velocity and acceleration,
-    the velocity, acceleration and jerk limits (N each), and the objective's scale.
+    the velocity, acceleration and jerk limits (N each), and the weights of the jerk
+    integral and of T in the objective.
     """
     import casadi as ca
     count, n = interval_count, joint_count
@@ -123,7 +131,7 @@ def _solver(interval_count: int, joint_count: int, max_iterations: int, toleranc
     rows = [ca.SX.sym(name, 1, n) for name in (
         'start_velocity', 'start_acceleration', 'end_velocity', 'end_acceleration',
         'velocity_limit', 'acceleration_limit', 'jerk_limit')]
-    scale = ca.SX.sym('scale')
+    jerk_weight, time_weight = ca.SX.sym('jerk_weight'), ca.SX.sym('time_weight')
     velocity_limit, acceleration_limit, jerk_limit = rows[4:]
     positions, accelerations = _spline_expressions(h, waypoints, rows[:4])
     durations = ca.repmat(h, 1, n)
@@ -139,7 +147,7 @@ def _solver(interval_count: int, joint_count: int, max_iterations: int, toleranc
         ca.vec(step / durations / ca.repmat(jerk_limit, count, 1)),
         ca.vec(extremum / ca.repmat(velocity_limit, count, 1)))
     jerk = ca.sum1(ca.sum2(step**2) / h)
-    p = ca.vertcat(ca.vec(waypoints), *(row.T for row in rows), scale)
+    p = ca.vertcat(ca.vec(waypoints), *(row.T for row in rows), jerk_weight, time_weight)
     options = {'qpsol': 'daqp', 'qpsol_options': {'error_on_fail': False},
                'convexify_strategy': 'eigen-clip', 'max_iter_ls': LINE_SEARCH_STEPS,
                'max_iter': max_iterations,
@@ -150,7 +158,7 @@ def _solver(interval_count: int, joint_count: int, max_iterations: int, toleranc
                # A line-search trial step can make the spline NaN (casadi then shortens
                # the step); the answer is checked on its own, the warning is only noise.
                'show_eval_warnings': False}
-    nlp = {'x': h, 'p': p, 'f': scale * jerk, 'g': g}
+    nlp = {'x': h, 'p': p, 'f': jerk_weight * jerk + time_weight * ca.sum1(h), 'g': g}
     return ca.nlpsol('jerk_dense_sqp', 'sqpmethod', nlp, options)
 
 
@@ -166,46 +174,59 @@ def forget_solvers():
 
 
 def solve_dense(problem: Problem, start: KnotSpline, margin: float,
-                max_iterations: int = MAX_ITERATIONS, tolerance: float = 1e-10) -> NlpResult:
+                max_iterations: int = MAX_ITERATIONS, tolerance: float = 1e-10,
+                jerk_weight: float = 1.0, time_weight: float = 0.0) -> NlpResult:
     """
-    Minimise the jerk integral at a fixed T subject to the limits (paper Eq. 13-19) by SQP.
+    Minimise k_J * jerk integral + k_T * T subject to the limits (paper Eq. 13-19) by SQP.
 
-    Only at a fixed T: for a free T (minimum time) the SQP stalled at a dual infeasibility
-    of 2e-5 in 34 of 42 of the node's 4-pose requests from a moving start, and one it
-    solved was 38 % longer than IPOPT's answer.
+    With ``time_weight`` 0 T is the start's duration; otherwise T is free, and
+    ``jerk_weight`` 0 gives the minimum time. A minimum time whose step vanished
+    (:data:`STALLED`) at a point that meets every row counts as converged: at a vertex
+    with nearly parallel active rows (two legs with the same jerk bound) the multipliers
+    are ill-determined and the dual tolerance is out of reach, while the point is the
+    vertex (on the node's recorded requests, the multi-start reference's T in every such
+    case that met the rows). For a fixed T only casadi's success counts, as the step also
+    vanishes short of the optimum there.
 
     Parameters
     ----------
     problem : Problem
         A problem without anchoring, with at most :data:`DENSE_MAX_INTERVALS` intervals.
     start : KnotSpline
-        The starting point: its intervals sum to T, and the objective is divided by its
-        jerk integral.
+        The starting point (its intervals sum to T at a fixed T); the objective is divided
+        by its value there.
     margin, max_iterations, tolerance
         As for :func:`.full_space.solve_full_space`; the tolerance applies to the primal
         infeasibility, :data:`DUAL_TOLERANCE_FACTOR` times it to the dual one.
+    jerk_weight, time_weight : float
+        k_J (per units^2 / s^5) and k_T (per s), as for :func:`.full_space.solve_full_space`.
 
     """
     count = problem.interval_count
     boundary, limits = problem.boundary, problem.limits
     duration = start.duration
-    reference = max(jerk_integral(start), 1e-300)
+    reference = max(jerk_weight * jerk_integral(start) + time_weight * duration, 1e-300)
     parameters = np.concatenate([
         problem.waypoints.ravel(order='F'), boundary.start_velocity,
         boundary.start_acceleration, boundary.end_velocity, boundary.end_acceleration,
-        limits.velocity, limits.acceleration, limits.jerk, [1 / reference]])
+        limits.velocity, limits.acceleration, limits.jerk,
+        [jerk_weight / reference, time_weight / reference]])
     solver = _solver(count, problem.joint_count, max_iterations, tolerance)
     shrink = 1 - margin
     rows = solver.size_out('g')[0] - 1
+    total = [duration, duration] if time_weight == 0 else [0.0, np.inf]
     result = solver(x0=start.intervals, p=parameters, lbx=np.full(count, problem.min_interval),
                     ubx=np.full(count, np.inf),
-                    lbg=np.concatenate([[duration], np.full(rows, -shrink)]),
-                    ubg=np.concatenate([[duration], np.full(rows, shrink)]))
+                    lbg=np.concatenate([total[:1], np.full(rows, -shrink)]),
+                    ubg=np.concatenate([total[1:], np.full(rows, shrink)]))
     intervals = np.asarray(result['x']).ravel()
     try:
         stats = solver.stats()
     except RuntimeError:
         # sqpmethod leaves its status unset when a QP fails (casadi 3.8).
         return NlpResult(intervals, False, -1, 'QP failed', SOLVER)
-    return NlpResult(intervals, bool(stats['success']), int(stats['iter_count']),
-                     str(stats['return_status']), SOLVER)
+    status = str(stats['return_status'])
+    at_vertex = (time_weight != 0 and status == STALLED
+                 and np.abs(np.asarray(result['g'])[1:]).max() <= 1.0)
+    return NlpResult(intervals, bool(stats['success']) or at_vertex, int(stats['iter_count']),
+                     status, SOLVER)

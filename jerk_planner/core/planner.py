@@ -48,8 +48,8 @@ from .constraints import exact_peaks, limit_ratio_jacobian, limit_ratios, Peaks
 from .objective import jerk_integral, jerk_integral_gradient
 from .problem import LIMIT_NAMES, Mode, Problem, ProblemError
 from .sampling import sample, sampled_peaks, Samples, within_limits
-from .solver_policy import (MIN_TIME_STARTS, MIN_TIME_UNCAPPED_STARTS, minimum_time_iterations,
-                            solvers)
+from .solver_policy import (MIN_TIME_DENSE_STARTS, MIN_TIME_STARTS, MIN_TIME_UNCAPPED_STARTS,
+                            minimum_time_iterations, solvers)
 from .spline import KnotSpline
 from .sqp import IntervalModel, minimize_sqp, Preempted, SolverOptions, SqpResult
 
@@ -690,21 +690,28 @@ def _solve_min_time(model, options):
     """
     Phase: minimise T = sum h subject to the limits.
 
-    In full space IPOPT starts from the time-scaled proportional shape (feasible or not),
-    then, failing that, from a feasible start; its answer is kept when it converged and
-    meets every limit exactly. Otherwise the reduced solver runs, from a feasible start:
-    without rest at both ends, time scaling is not exact and SLSQP works on h directly; the
-    shortest feasible iterate it evaluates is kept, so the result is never longer than the
-    feasible start, and SLSQP restarts from it while it stops unconverged
-    (:data:`MIN_TIME_RESTARTS`).
+    With few intervals the dense SQP runs first (:data:`.solver_policy.MIN_TIME_DENSE_STARTS`).
+    Then in full space IPOPT starts from the time-scaled proportional shape (feasible or
+    not), then, failing that, from the others of :data:`.solver_policy.MIN_TIME_STARTS`; an
+    answer is kept when it converged and meets every limit exactly. Otherwise the reduced
+    solver runs, from a feasible start: without rest at both ends, time scaling is not exact
+    and SLSQP works on h directly; the shortest feasible iterate it evaluates is kept, so the
+    result is never longer than the feasible start, and SLSQP restarts from it while it stops
+    unconverged (:data:`MIN_TIME_RESTARTS`).
     """
     problem = model.problem
     feasible = functools.cache(lambda: _feasible_start(model))
-    if 'full_space' in solvers(problem, options, free_time=True):
+    formulations = solvers(problem, options, 'min_time')
+    if 'full_space' in formulations:
         scaled = _scaled_shape(model)
         starts = {'scaled': lambda: scaled, 'feasible': feasible,
                   'uniform': lambda: np.full(scaled.size, scaled.sum() / scaled.size),
                   'half': lambda: scaled / 2, 'quarter': lambda: scaled / 4}
+        for name in MIN_TIME_DENSE_STARTS * ('dense_sqp' in formulations):
+            found = None if options.should_stop else _minimum_time_dense(
+                model, starts[name](), options)
+            if found is not None:
+                return found
         cap = minimum_time_iterations(problem)
         # Each start under the policy's cap, then again under the options' own, before the
         # reduced solver.
@@ -756,6 +763,20 @@ def _shortest_feasible_iterate(model, h0, options):
         h0 / scale, options)
     objective(result.x)
     return best['intervals'], result
+
+
+def _minimum_time_dense(model, start, options):
+    """Return the dense SQP's minimum-time intervals and result from ``start``, or None."""
+    problem = model.problem
+    result = dense_sqp.solve_dense(
+        problem, model.spline(np.maximum(start, problem.min_interval)), SOLVER_MARGIN,
+        max_iterations=min(options.max_iterations, dense_sqp.MAX_ITERATIONS),
+        jerk_weight=0.0, time_weight=1.0)
+    if not result.converged or not _exactly_feasible(model.spline(result.intervals), problem):
+        logger.info('dense SQP minimum time ended with %s; solving in full space',
+                    result.message)
+        return None
+    return result.intervals, _as_sqp_result(result)
 
 
 def _minimum_time_in_full_space(model, start, options, cap=None):
@@ -843,7 +864,7 @@ def _solve_time_jerk(model, options):
     problem = model.problem
     weights = problem.weights
     h0 = _feasible_start(model)
-    if 'full_space' in solvers(problem, options, free_time=True):
+    if 'full_space' in solvers(problem, options, 'time_jerk'):
         start = _scaled_shape(model) if h0 is None else h0
         result = _solve_in_casadi(model, 1.5 * start, options, weights.jerk, weights.time)
         if result is not None and result.converged:

@@ -23,6 +23,8 @@ problem                                           solvers, in the order they are
 fixed_time, up to :data:`DENSE_MAX_INTERVALS`      dense_sqp, full_space, reduced, start
 fixed_time, more intervals                        full_space, reduced, start
 fixed_time, a part of a long path (paper Eq. 11)  full_space, reduced, start (:func:`for_parts`)
+min_time, up to :data:`DENSE_MAX_INTERVALS`        dense_sqp from :data:`MIN_TIME_DENSE_STARTS`,
+                                                  then as below
 min_time                                          full_space from each of
                                                   :data:`MIN_TIME_STARTS` (at most
                                                   :data:`MIN_TIME_MAX_ITERATIONS` each),
@@ -31,7 +33,8 @@ time_jerk                                         full_space, reduced
 anchored timing, or finite differences            reduced
 ================================================  =============================================
 
-``'dense_sqp'`` starts every fixed-time solve with the dense SQP whatever its size,
+``'dense_sqp'`` starts every fixed-time and minimum-time solve with the dense SQP whatever
+its size,
 ``'full_space'`` skips it, ``'reduced'`` (and a machine without casadi) uses SLSQP alone.
 ``start`` is the start intervals, when a solver's answer is unusable; ``reduced`` at a free T
 is the minimax over the shape at rest and SLSQP with restarts otherwise (:mod:`.planner`).
@@ -48,6 +51,13 @@ from .dense_sqp import DENSE_MAX_INTERVALS
 from .problem import Problem
 from .sqp import SolverOptions
 
+#: The dense SQP's minimum-time starts: the proportional shape (paper Eq. 20) at half its
+#: time-scaling minimum T. On the 200 recorded node requests (test/data/node_requests) it
+#: answers 186 (8 iterations in half of them), 184 at the multi-start reference's T as
+#: IPOPT alone; the scaled shape itself answers 189 but 182 at the reference, and a second
+#: start after this one (the scaled shape, uniform, feasible or a quarter) answers 2-3 more
+#: and loses one at the reference, the rest being those IPOPT also needs most time for.
+MIN_TIME_DENSE_STARTS = ('half',)
 #: Starts of IPOPT's minimum time, in order, until one is verified: the proportional shape
 #: (paper Eq. 20) scaled in time, a start that meets every limit (it converged in 4 of the
 #: 6 node requests where the scaled shape had not), uniform intervals (one recorded node
@@ -75,19 +85,19 @@ MIN_TIME_MAX_ITERATIONS = 100
 MIN_TIME_FIRST_MAX_INTERVALS = 12
 
 
-def solvers(problem: Problem, options: SolverOptions, free_time: bool = False
+def solvers(problem: Problem, options: SolverOptions, phase: str = 'fixed_time'
             ) -> tuple[str, ...]:
     """
     Return the formulations tried for ``problem``, in order (the table above).
 
-    ``free_time``: a phase with T free (min_time, time_jerk); a min_time plan's fixed-time
-    solves (on the servo grid) are fixed-time phases.
+    ``phase``: ``'fixed_time'``, ``'min_time'`` or ``'time_jerk'``; a min_time plan's
+    solves at a T on the servo grid are fixed-time phases.
     """
     anchored = problem.anchoring is not None and not problem.anchoring.is_free
     if (options.finite_differences or anchored or options.formulation == 'reduced'
             or not full_space.available()):
         return ('reduced',)
-    dense = not free_time and (options.formulation == 'dense_sqp' or (
+    dense = phase != 'time_jerk' and (options.formulation == 'dense_sqp' or (
         options.formulation == 'auto' and problem.interval_count <= DENSE_MAX_INTERVALS))
     return ('dense_sqp',) * dense + ('full_space', 'reduced')
 
