@@ -31,11 +31,12 @@ import time
 import numpy as np
 
 from . import thread_policy
+from .cdr import decode_joint_trajectory
 from .core import full_space
 from .core.planner import (minimum_feasible_time, minimum_time_from, plan,
                            prepare_solvers, proportional_intervals, scaled_feasible_time)
 from .core.problem import Limits, Mode, Problem
-from .core.problem_file import load_problem
+from .core.problem_file import load_problem, read_yaml
 from .core.sampling import sampled_peaks
 from .core.sqp import SolverOptions
 from .report import markdown_table, table
@@ -391,18 +392,23 @@ def _latency_rows(requests: int, arguments):
     from .launch import wait_until
     from .planner_node import TRAJECTORY_QOS
     geometry = load_platform(config_path('stewart_platform.yaml'))
+    period = read_yaml(config_path('stewart_platform.yaml'))['jerk_planner']['ros__parameters'][
+        'servo_period']
     rows = []
     with _running_nodes(['-p', "state_topic:=''", *arguments]) as (
             client, _):
-        arrivals = []
+        arrivals, plans = [], []
+
+        def received_plan(data):
+            arrivals.append(time.perf_counter())
+            plans.append(data)
         client.node.create_subscription(JointTrajectory, '/jerk_planner/joint_trajectory',
-                                        lambda _: arrivals.append(time.perf_counter()),
-                                        TRAJECTORY_QOS, raw=True)
+                                        received_plan, TRAJECTORY_QOS, raw=True)
         home = pose_request(geometry.home_position[None, :], np.array([[0, 0, 0, 1.0]]))
         send_until_acknowledged(client, client.poses, home, 30.0)
         rng = np.random.default_rng(0)
         for count in (4, 100):
-            latencies, refused = [], []
+            latencies, refused, jerks = [], [], []
             for index in range(requests):
                 amplitude = rng.uniform(1, 3) * (-1) ** index
                 request = roll_request(geometry, amplitude * np.sin(
@@ -417,11 +423,20 @@ def _latency_rows(requests: int, arguments):
                     refused.append(client.planner_messages[-1])
                     continue
                 latencies.append(arrivals[-1] - started)
+                jerks.append(plans[-1])
             rows.append({'poses': count, 'requests': requests, 'refused': refused,
+                         'jerk_integral_p50': float(np.median([
+                             _sampled_jerk_integral(data, period) for data in jerks])),
                          'p50_ms': float(np.percentile(latencies, 50) * 1e3),
                          'p99_ms': float(np.percentile(latencies, 99) * 1e3),
                          'max_ms': float(np.max(latencies) * 1e3)})
     return rows
+
+
+def _sampled_jerk_integral(data: bytes, period: float) -> float:
+    """Return ∫ jerk² dt summed over joints of a serialized plan sampled every ``period`` s."""
+    accelerations = decode_joint_trajectory(data).accelerations
+    return float(np.sum(np.diff(accelerations, axis=0)**2) / period)
 
 
 #: The load of the service rows: PoseArrays of 4 poses per second, and the period of the
@@ -671,9 +686,11 @@ def _sections(args):
            'messages', messages)
     latency = latency_rows(args.latency_requests)
     yield ('Node latency: PoseArray published -> JointTrajectory received (DDS, localhost)',
-           ['timing', 'poses', 'requests', 'refused', 'p50 [ms]', 'p99 [ms]', 'max [ms]'],
+           ['timing', 'poses', 'requests', 'refused', 'p50 [ms]', 'p99 [ms]', 'max [ms]',
+            'plan ∫ jerk² p50 [m²/s⁵]'],
            [[r['timing'], r['poses'], r['requests'], len(r['refused']), f"{r['p50_ms']:.1f}",
-             f"{r['p99_ms']:.1f}", f"{r['max_ms']:.1f}"] for r in latency],
+             f"{r['p99_ms']:.1f}", f"{r['max_ms']:.1f}", f"{r['jerk_integral_p50']:.4g}"]
+            for r in latency],
            'latency', latency)
     services = service_rows()
     yield ("The planner's services while it plans (DDS, localhost): round trips of replan "
