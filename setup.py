@@ -50,8 +50,8 @@ setup(
     entry_points={
         'console_scripts': [
             'jerk-planner = jerk_planner.cli:main',
-            'planner = jerk_planner.planner_node:main',
-            'mock_servo = jerk_planner.mock_servo_node:main',
+            'planner = jerk_planner.ros.planner_node:main',
+            'mock_servo = jerk_planner.ros.mock_servo_node:main',
         ],
     },
 )

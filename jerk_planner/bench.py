@@ -31,16 +31,16 @@ import time
 import numpy as np
 
 from . import thread_policy
-from .cdr import decode_joint_trajectory
-from .core import full_space
-from .core.planner import (minimum_feasible_time, minimum_time_from, plan,
-                           prepare_solvers, proportional_intervals, scaled_feasible_time)
+from .codec.cdr import decode_joint_trajectory
+from .config_files import config_path
+from .core.planner import (minimum_feasible_time, minimum_time_from, plan, prepare_solvers,
+                           proportional_intervals, scaled_feasible_time)
 from .core.problem import Limits, Mode, Problem
 from .core.problem_file import load_problem, read_yaml
 from .core.sampling import sampled_peaks
-from .core.sqp import SolverOptions
-from .report import markdown_table, table
-from .resources import config_path
+from .core.solvers import full_space
+from .core.solvers.sqp import SolverOptions
+from .tables import markdown_table, table
 
 
 #: The reduced formulation (SLSQP over h with exact gradients), run beside the default.
@@ -360,15 +360,15 @@ def _running_nodes(arguments, servo=False):
     import shutil
     import tempfile
     from .demo import Client
-    from .launch import isolated_environment, start_node, stop_node, this_process_in
+    from .processes import isolated_environment, start_node, stop_node, this_process_in
     params = config_path('stewart_platform.yaml')
     work = Path(tempfile.mkdtemp(prefix='jerk_planner_bench_'))
     env = isolated_environment(work / 'ros_log', int(os.environ.get('ROS_DOMAIN_ID', '77')))
     with this_process_in(env):
-        nodes = [start_node('planner_node', ['--params-file', str(params), *arguments], env,
+        nodes = [start_node('ros.planner_node', ['--params-file', str(params), *arguments], env,
                             work / 'planner.log')]
         if servo:
-            nodes.append(start_node('mock_servo_node', [
+            nodes.append(start_node('ros.mock_servo_node', [
                 '-p', f'output_dir:={work}', '-p', 'bag_name:=bag', '-p', 'settle_time:=0.1'],
                 env, work / 'servo.log'))
         client = Client(decode_plans=False)
@@ -389,8 +389,8 @@ def _latency_rows(requests: int, arguments):
     from trajectory_msgs.msg import JointTrajectory
     from .core.poses import load_platform
     from .demo import pose_request, roll_request, send_until_acknowledged
-    from .launch import wait_until
-    from .planner_node import TRAJECTORY_QOS
+    from .processes import wait_until
+    from .ros.planner_node import TRAJECTORY_QOS
     geometry = load_platform(config_path('stewart_platform.yaml'))
     period = read_yaml(config_path('stewart_platform.yaml'))['jerk_planner']['ros__parameters'][
         'servo_period']
@@ -464,8 +464,8 @@ def service_rows(seconds: float = 10.0):
     from trajectory_msgs.msg import JointTrajectory
     from .core.poses import load_platform
     from .demo import roll_request, send_until_acknowledged
-    from .launch import wait_until
-    from .planner_node import TRAJECTORY_QOS
+    from .processes import wait_until
+    from .ros.planner_node import TRAJECTORY_QOS
     geometry = load_platform(config_path('stewart_platform.yaml'))
 
     long_request = roll_request(geometry, 3 * np.sin(np.linspace(0, 20 * np.pi, 2000)))
@@ -595,7 +595,7 @@ def message_rows(repeats: int):
     from rclpy.serialization import serialize_message
     from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
     from builtin_interfaces.msg import Duration
-    from .cdr import encode_joint_trajectory
+    from .codec.cdr import encode_joint_trajectory
     count = 10_001
     rng = np.random.default_rng(0)
     q, v, a = rng.normal(size=(3, count, 6))

@@ -23,16 +23,16 @@ import sys
 import numpy as np
 
 from . import thread_policy
-from .bag import BagError
-from .bag_analysis import COMMAND_TOPIC, FEEDBACK_TOPIC
+from .bags.bag import BagError
+from .bags.bag_analysis import COMMAND_TOPIC, FEEDBACK_TOPIC
+from .config_files import config_path
 from .core import paper_cases
 from .core.planner import plan as plan_problem, prepare_solvers
 from .core.poses import load_platform, load_pose_problem
 from .core.problem import LIMIT_NAMES, ProblemError
 from .core.problem_file import load_problem
 from .core.stewart import KinematicsError
-from .report import table
-from .resources import config_path
+from .tables import table
 
 
 class CommandError(Exception):
@@ -115,7 +115,7 @@ def command_experiment(args):
 
 
 def command_replay(args):
-    from .replay import replay
+    from .bags.replay import replay
     from datetime import datetime, timezone
     out = args.out or Path('runs') / f'replay-{datetime.now(timezone.utc):%Y%m%dT%H%M%SZ}'
     print(f'replayed into {replay(args.bag, args.params_file, out)}')
@@ -123,7 +123,7 @@ def command_replay(args):
 
 
 def command_recover(args):
-    from .bag import mcap_file, recover_bag
+    from .bags.bag import mcap_file, recover_bag
     source = mcap_file(args.bag)
     folder = source.parent.resolve()
     out = Path(args.out) if args.out else folder.with_name(f'{folder.name}_recovered')
@@ -138,7 +138,7 @@ def command_analyze(args):
     A bag without the mock servo's topics, or any of the feedback options, is read as a
     platform's: the planner's JointTrajectory and the drives' JointState.
     """
-    from .bag_analysis import analyze_bag, comparison_text, dump_json, is_servo_bag
+    from .bags.bag_analysis import analyze_bag, comparison_text, dump_json, is_servo_bag
     from .core.planner_settings import PlannerSettings
     from .core.poses import ros_parameters
     from .core.problem_file import read_yaml

@@ -25,11 +25,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .cdr import decode_joint_trajectory
+from .codec.cdr import decode_joint_trajectory
+from .config_files import config_path
 from .core.poses import load_platform, roll_trajectory
 from .core.problem_file import load_problem
-from .launch import isolated_environment, start_node, stop_node, this_process_in, wait_until
-from .resources import config_path
+from .processes import isolated_environment, start_node, stop_node, this_process_in, wait_until
 
 DISCOVERY_TIMEOUT = 15.0
 #: The servo period of the demo's configuration, ns.
@@ -118,7 +118,7 @@ class Client:
 
 def joint_request(names, waypoints, duration):
     from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
-    from .messages import duration_message
+    from .ros.messages import duration_message
     message = JointTrajectory(joint_names=list(names))
     message.header.frame_id = 'base_link'
     message.points = [JointTrajectoryPoint(positions=row.tolist()) for row in waypoints]
@@ -128,7 +128,7 @@ def joint_request(names, waypoints, duration):
 
 def timed_joint_request(names, waypoints, times):
     """Build a JointTrajectory whose every point has its nominal time_from_start (s)."""
-    from .messages import duration_message
+    from .ros.messages import duration_message
     message = joint_request(names, waypoints, times[-1])
     for point, time in zip(message.points, times):
         point.time_from_start = duration_message(int(round(time * 1e9)))
@@ -296,9 +296,10 @@ def run(out_dir) -> Path:
 
 def _run_nodes(out_dir, env):
     params = str(config_path('stewart_platform.yaml'))
-    planner = start_node('planner_node', ['--params-file', params], env, out_dir / 'planner.log')
-    servo = start_node('mock_servo_node', ['-p', f'output_dir:={out_dir}', '-p',
-                                           'bag_name:=servo_bag'], env, out_dir / 'servo.log')
+    planner = start_node('ros.planner_node', ['--params-file', params], env,
+                         out_dir / 'planner.log')
+    servo = start_node('ros.mock_servo_node', ['-p', f'output_dir:={out_dir}', '-p',
+                                               'bag_name:=servo_bag'], env, out_dir / 'servo.log')
     client = None
     try:
         client = Client()
@@ -322,7 +323,7 @@ def _run_nodes(out_dir, env):
 
 def summary(bag_dir, params) -> str:
     """Tracking error and peaks of a servo bag, in mm and degrees."""
-    from .bag_analysis import analyze_bag
+    from .bags.bag_analysis import analyze_bag
     return analyze_bag(bag_dir, load_platform(params)).text()
 
 

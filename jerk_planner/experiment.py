@@ -42,9 +42,11 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from .bag import remove_bag
-from .bag_analysis import analyze_bag, comparison_text
+from .bags.bag import remove_bag
+from .bags.bag_analysis import analyze_bag, comparison_text
+from .bags.servo_log import open_servo_bag, write_limits, write_step, write_trajectory
 from .baselines import cubic_spline_samples
+from .config_files import config_path
 from .core.planner_settings import PlannerSettings
 from .core.poses import load_platform, roll_trajectory, ros_parameters
 from .core.problem_file import read_yaml
@@ -52,9 +54,7 @@ from .core.request import plan_request
 from .core.servo_model import ActuatorParameters, ServoModel
 from .core.stewart import check_reachable, forward_kinematics
 from .core.streaming import run_stream, StreamSettings
-from .report import table
-from .resources import config_path
-from .servo_log import open_servo_bag, write_limits, write_step, write_trajectory
+from .tables import table
 
 START_NS = 1_700_000_000 * 1_000_000_000
 

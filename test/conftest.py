@@ -16,8 +16,8 @@ import os
 import random
 
 from jerk_planner import thread_policy
+from jerk_planner.config_files import config_path
 from jerk_planner.core.problem_file import load_problem
-from jerk_planner.resources import config_path
 import pytest
 
 # The package's thread policy, as in every entry point (the nodes the tests start apply it too).
@@ -26,7 +26,7 @@ thread_policy.apply()
 os.environ['ROS_DOMAIN_ID'] = str(random.SystemRandom().randint(1, 100))
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('ROS_LOG_DIR', os.path.join(os.getcwd(), 'runs', 'ros_log'))
-# The same Fast DDS profile as the nodes the tests start (see jerk_planner.launch).
+# The same Fast DDS profile as the nodes the tests start (see jerk_planner.processes).
 os.environ.setdefault('FASTRTPS_DEFAULT_PROFILES_FILE', str(config_path('fastdds_localhost.xml')))
 
 

@@ -17,15 +17,15 @@
 import json
 import shutil
 
-from jerk_planner.bag import BagError, read_messages
-from jerk_planner.bag_analysis import analyze_bag, comparison_text
+from jerk_planner.bags.bag import BagError, read_messages
+from jerk_planner.bags.bag_analysis import analyze_bag, comparison_text
+from jerk_planner.bags.servo_log import open_servo_bag, write_limits, write_step
 from jerk_planner.cli import main
+from jerk_planner.config_files import config_path
 from jerk_planner.core.poses import load_platform
 from jerk_planner.core.problem import Limits
 from jerk_planner.core.servo_model import ServoStep
 from jerk_planner.core.stewart import strokes
-from jerk_planner.resources import config_path
-from jerk_planner.servo_log import open_servo_bag, write_limits, write_step
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -175,14 +175,14 @@ def test_paper_experiment(tmp_path):
 
 
 def test_replay_reproduces_the_original_plans(tmp_path, geometry):
-    from jerk_planner.bag import TYPESTORE
+    from jerk_planner.bags.bag import TYPESTORE
+    from jerk_planner.bags.replay import replay
+    from jerk_planner.bags.servo_log import write_trajectory
     from jerk_planner.core.planner_settings import PlannerSettings
     from jerk_planner.core.poses import ros_parameters, roll_trajectory
     from jerk_planner.core.problem_file import read_yaml
     from jerk_planner.core.request import MotionState, plan_request
     from jerk_planner.core.stewart import check_reachable
-    from jerk_planner.replay import replay
-    from jerk_planner.servo_log import write_trajectory
     params = config_path('stewart_platform.yaml')
     settings = PlannerSettings.from_parameters(ros_parameters(read_yaml(params)))
     _, positions, quaternions = roll_trajectory(geometry, duration=1.0)
@@ -220,7 +220,7 @@ def test_replay_reproduces_the_original_plans(tmp_path, geometry):
 
 
 def test_large_bags_report_progress(tmp_path, capsys, monkeypatch):
-    import jerk_planner.bag as bag_module
+    import jerk_planner.bags.bag as bag_module
     _, commanded, actual, _ = _known_errors(3000)
     _write(tmp_path / 'bag', commanded, actual).close()
     monkeypatch.setattr(bag_module, 'PROGRESS_BYTES', 1000)
@@ -230,7 +230,7 @@ def test_large_bags_report_progress(tmp_path, capsys, monkeypatch):
 
 
 def test_a_bag_of_an_earlier_run_is_replaced_and_nothing_else_is_removed(tmp_path):
-    from jerk_planner.bag import remove_bag
+    from jerk_planner.bags.bag import remove_bag
     bag = open_servo_bag(tmp_path / 'run')
     write_limits(bag, START, LIMITS)
     bag.close()

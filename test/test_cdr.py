@@ -14,10 +14,10 @@
 
 """The numpy CDR encoder and decoder of JointTrajectory against independent serializers."""
 
-from jerk_planner.bag import TYPESTORE
-from jerk_planner.cdr import decode_joint_trajectory, encode_joint_trajectory
-from jerk_planner.messages import sampled_trajectory_from_cdr
-from jerk_planner.trajectory_messages import sampled_trajectory
+from jerk_planner.bags.bag import TYPESTORE
+from jerk_planner.codec.cdr import decode_joint_trajectory, encode_joint_trajectory
+from jerk_planner.codec.trajectory_messages import sampled_trajectory
+from jerk_planner.ros.messages import sampled_trajectory_from_cdr
 import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message

@@ -21,7 +21,7 @@ import subprocess
 import sys
 
 from jerk_planner.cli import main
-from jerk_planner.resources import config_path
+from jerk_planner.config_files import config_path
 import pytest
 import yaml
 

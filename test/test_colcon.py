@@ -20,7 +20,7 @@ import shutil
 import subprocess
 import sys
 
-from jerk_planner.launch import isolated_environment, stop_node, wait_until
+from jerk_planner.processes import isolated_environment, stop_node, wait_until
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -21,8 +21,9 @@ CORE = Path(__file__).resolve().parent.parent / 'jerk_planner' / 'core'
 
 
 def test_core_modules_import_no_ros():
-    modules = sorted(f'jerk_planner.core.{p.stem}' for p in CORE.glob('*.py')
-                     if p.stem != '__init__')
+    modules = sorted('.'.join(('jerk_planner', 'core', *p.relative_to(CORE).with_suffix('').parts))
+                     for p in CORE.rglob('*.py') if p.stem != '__init__')
+    assert 'jerk_planner.core.solvers.dense_sqp' in modules
     code = (f'import sys\nfor m in {modules!r}: __import__(m)\n'
             'roots = {m.split(".")[0] for m in sys.modules}\n'
             'bad = sorted(r for r in roots if r in ("rclpy", "rosidl_runtime_py")'

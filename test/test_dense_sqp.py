@@ -15,16 +15,15 @@
 """The dense SQP (reduced problem, exact Hessian) solves the same problem as the others (#6)."""
 from pathlib import Path
 
-from jerk_planner.core import dense_sqp, full_space
+from jerk_planner.config_files import config_path
 from jerk_planner.core.constraints import exact_peaks
-from jerk_planner.core.planner import (plan, PlanStatus, prepare_solvers,
-                                       proportional_intervals, scaled_feasible_time,
-                                       SOLVER_MARGIN)
+from jerk_planner.core.planner import (plan, PlanStatus, prepare_solvers, proportional_intervals,
+                                       scaled_feasible_time, SOLVER_MARGIN)
 from jerk_planner.core.problem import Boundary
 from jerk_planner.core.problem_file import load_problem
+from jerk_planner.core.solvers import dense_sqp, full_space
+from jerk_planner.core.solvers.sqp import SolverOptions
 from jerk_planner.core.spline import solve_spline
-from jerk_planner.core.sqp import SolverOptions
-from jerk_planner.resources import config_path
 import numpy as np
 import pytest
 from support import assert_within_limits_on_samples, smooth_problem

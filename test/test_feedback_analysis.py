@@ -23,15 +23,15 @@ analysis must give that error, the feedback rate, the gaps and the command's own
 import json
 import re
 
-from jerk_planner.bag import BagError
-from jerk_planner.bag_analysis import analyze_bag
+from jerk_planner.bags.bag import BagError
+from jerk_planner.bags.bag_analysis import analyze_bag
 from jerk_planner.cli import main
+from jerk_planner.config_files import config_path
 from jerk_planner.core.planner_settings import PlannerSettings
 from jerk_planner.core.poses import load_platform, ros_parameters
 from jerk_planner.core.problem_file import read_yaml
 from jerk_planner.core.request import MotionState, plan_request
 from jerk_planner.core.stewart import strokes
-from jerk_planner.resources import config_path
 import numpy as np
 import pytest
 from rosbags.rosbag2 import StoragePlugin, Writer

@@ -16,7 +16,7 @@
 from dataclasses import replace
 import itertools
 
-from jerk_planner.core import full_space
+from jerk_planner.config_files import config_path
 from jerk_planner.core.constraints import exact_peaks, interior_velocity_extrema
 from jerk_planner.core.planner import (evaluate, plan, PlanStatus, proportional_intervals,
                                        SOLVER_MARGIN)
@@ -25,10 +25,10 @@ from jerk_planner.core.poses import load_platform, roll_trajectory, ros_paramete
 from jerk_planner.core.problem import Boundary, Limits, Mode, Problem
 from jerk_planner.core.problem_file import read_yaml
 from jerk_planner.core.request import MotionState, plan_request
+from jerk_planner.core.solvers import full_space
+from jerk_planner.core.solvers.sqp import SolverOptions
 from jerk_planner.core.spline import solve_spline
-from jerk_planner.core.sqp import SolverOptions
 from jerk_planner.core.stewart import check_reachable
-from jerk_planner.resources import config_path
 import numpy as np
 import pytest
 from support import assert_within_limits_on_samples, smooth_problem

@@ -18,6 +18,7 @@ import dataclasses
 from pathlib import Path
 
 from jerk_planner.cli import main
+from jerk_planner.config_files import config_path
 from jerk_planner.core.constraints import exact_peaks
 from jerk_planner.core.node_requests import roll_requests
 from jerk_planner.core.planner import minimum_time_intervals, plan, prepare_solvers
@@ -26,9 +27,8 @@ from jerk_planner.core.poses import ros_parameters
 from jerk_planner.core.problem import Mode
 from jerk_planner.core.problem_file import load_problem, read_yaml
 from jerk_planner.core.request import MotionState
+from jerk_planner.core.solvers.sqp import SolverOptions
 from jerk_planner.core.spline import solve_spline
-from jerk_planner.core.sqp import SolverOptions
-from jerk_planner.resources import config_path
 import numpy as np
 import pytest
 
@@ -123,8 +123,8 @@ def test_node_requests_once_refused_have_a_minimum_time_with_a_limit_active(path
 def test_at_its_minimum_t_a_request_keeps_the_minimum_time_intervals_if_the_polish_fails(
         monkeypatch):
     """extend_time: the dense SQP may fail to lower the jerk there; IPOPT is not run for it."""
-    from jerk_planner.core import dense_sqp, full_space
     from jerk_planner.core.request import plan_request
+    from jerk_planner.core.solvers import dense_sqp, full_space
     settings = PlannerSettings.from_parameters(ros_parameters(read_yaml(
         config_path('stewart_platform.yaml'))))
     problem = load_problem(RECORDED[1])

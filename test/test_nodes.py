@@ -21,13 +21,13 @@ from pathlib import Path
 import tempfile
 import time
 
-from jerk_planner.bag import read_messages
+from jerk_planner.bags.bag import read_messages
+from jerk_planner.config_files import config_path
 from jerk_planner.core.poses import load_platform, poses_from_mapping
 from jerk_planner.core.problem_file import read_yaml
 from jerk_planner.core.stewart import strokes
 from jerk_planner.demo import Client, joint_request, pose_request, send_until_acknowledged
-from jerk_planner.launch import isolated_environment, start_node, stop_node, wait_until
-from jerk_planner.resources import config_path
+from jerk_planner.processes import isolated_environment, start_node, stop_node, wait_until
 import numpy as np
 import pytest
 
@@ -42,10 +42,10 @@ def nodes():
     """Start a planner and a servo on this test run's own DDS domain, and a client."""
     work = Path(tempfile.mkdtemp(prefix='jerk_planner_nodes_'))
     env = isolated_environment(work / 'ros_log', int(os.environ['ROS_DOMAIN_ID']))
-    planner = start_node('planner_node', ['--params-file', PARAMS, '-p',
-                                          'replan_lead_time:=0.12'], env, work / 'planner.log')
-    servo = start_node('mock_servo_node', ['-p', f'output_dir:={work}', '-p', 'bag_name:=bag',
-                                           '-p', 'settle_time:=0.1'], env, work / 'servo.log')
+    planner = start_node('ros.planner_node', ['--params-file', PARAMS, '-p',
+                                              'replan_lead_time:=0.12'], env, work / 'planner.log')
+    servo = start_node('ros.mock_servo_node', ['-p', f'output_dir:={work}', '-p', 'bag_name:=bag',
+                                               '-p', 'settle_time:=0.1'], env, work / 'servo.log')
     client = Client()
     started = dataclasses.make_dataclass('Nodes', ['planner', 'servo', 'client', 'work', 'env'])(
         planner, servo, client, work, env)
@@ -369,7 +369,7 @@ def test_bad_request_is_rejected_and_the_last_plan_stays(nodes):
                       'the rejection (diagnostics of an earlier plan may come first)')
     late = []
     from trajectory_msgs.msg import JointTrajectory
-    from jerk_planner.planner_node import TRAJECTORY_QOS
+    from jerk_planner.ros.planner_node import TRAJECTORY_QOS
     nodes.client.node.create_subscription(JointTrajectory, '/jerk_planner/joint_trajectory',
                                           late.append, TRAJECTORY_QOS)
     nodes.client.wait(lambda: late, WAIT, 'the latched plan for a late subscriber')
@@ -501,8 +501,8 @@ def test_replanning_mid_motion_keeps_the_command_continuous(nodes):
 
 def test_servo_refuses_a_trajectory_that_would_jump(nodes):
     """E.g. from a restarted planner that does not know where the servo is."""
-    from jerk_planner.cdr import encode_joint_trajectory
-    from jerk_planner.planner_node import TRAJECTORY_QOS
+    from jerk_planner.codec.cdr import encode_joint_trajectory
+    from jerk_planner.ros.planner_node import TRAJECTORY_QOS
     from trajectory_msgs.msg import JointTrajectory
     client = nodes.client
     held = _settled(nodes)
@@ -528,7 +528,7 @@ def _kill_and_restart_planner(nodes, log_name):
     nodes.planner.wait()
     received = int(nodes.client.servo.get('trajectories_received', 0))
     refused = int(nodes.client.servo.get('trajectories_refused', 0))
-    nodes.planner = start_node('planner_node', ['--params-file', PARAMS], nodes.env,
+    nodes.planner = start_node('ros.planner_node', ['--params-file', PARAMS], nodes.env,
                                nodes.work / log_name)
     nodes.client.wait(
         lambda: nodes.client.node.count_subscribers('/mock_servo/joint_states') > 0, WAIT,
@@ -644,9 +644,10 @@ def test_load_of_200_requests_per_second_keeps_the_node_responsive(nodes):
 def test_servo_bag_reads_back_with_two_independent_readers(nodes, tmp_path):
     """A servo of its own executes a motion and stops cleanly; both readers read its bag."""
     held = _settled(nodes)
-    servo = start_node('mock_servo_node', ['--params-file', str(config_path('mock_servo.yaml')),
-                                           '-p', f'output_dir:={tmp_path}', '-p',
-                                           'bag_name:=readback'], nodes.env,
+    servo = start_node('ros.mock_servo_node', ['--params-file',
+                                               str(config_path('mock_servo.yaml')),
+                                               '-p', f'output_dir:={tmp_path}', '-p',
+                                               'bag_name:=readback'], nodes.env,
                        tmp_path / 'servo.log')
     try:
         client = nodes.client
@@ -707,11 +708,12 @@ def test_servo_bag_reads_back_with_two_independent_readers(nodes, tmp_path):
 def test_killed_servo_leaves_a_bag_readable_to_its_last_flush(nodes, tmp_path, capsys):
     """SIGKILL mid-run: no metadata.yaml, no footer, but every flushed step is readable."""
     import signal
-    from jerk_planner.bag_analysis import analyze_bag
+    from jerk_planner.bags.bag_analysis import analyze_bag
     env = isolated_environment(tmp_path / 'ros_log', int(os.environ['ROS_DOMAIN_ID']))
-    servo = start_node('mock_servo_node', ['--params-file', str(config_path('mock_servo.yaml')),
-                                           '-p', f'output_dir:={tmp_path}', '-p',
-                                           'bag_name:=killed'], env, tmp_path / 'servo.log')
+    servo = start_node('ros.mock_servo_node', ['--params-file',
+                                               str(config_path('mock_servo.yaml')),
+                                               '-p', f'output_dir:={tmp_path}', '-p',
+                                               'bag_name:=killed'], env, tmp_path / 'servo.log')
     try:
         names = [f'leg_{i}' for i in range(1, 7)]
         plans = len(nodes.client.plans)
@@ -753,7 +755,7 @@ def test_killed_servo_leaves_a_bag_readable_to_its_last_flush(nodes, tmp_path, c
 
 
 def test_bag_folder_stays_inside_the_output_dir(tmp_path):
-    from jerk_planner.mock_servo_node import confined_bag_directory
+    from jerk_planner.ros.mock_servo_node import confined_bag_directory
     assert confined_bag_directory(tmp_path, 'run1') == (tmp_path / 'run1').resolve()
     for name in ('../escape', '/etc/bag', '.', '', 'a/../../b'):
         with pytest.raises(ValueError, match=r'bag_name: .* must name a folder inside'):
@@ -828,7 +830,7 @@ def test_planners_on_different_domains_never_see_each_other(nodes, tmp_path):
     from trajectory_msgs.msg import JointTrajectory
     domain = int(os.environ['ROS_DOMAIN_ID']) % 100 + 1
     env = isolated_environment(tmp_path / 'ros_log', domain)
-    other = start_node('planner_node', ['--params-file', PARAMS], env, tmp_path / 'other.log')
+    other = start_node('ros.planner_node', ['--params-file', PARAMS], env, tmp_path / 'other.log')
     try:
         with _client_on_domain(domain, 'other_domain_client') as (node, spin):
             answers = []
@@ -858,8 +860,9 @@ def test_a_single_waypoint_before_the_servo_has_a_state_is_rejected_saying_why(t
     from geometry_msgs.msg import PoseArray
     domain = int(os.environ['ROS_DOMAIN_ID']) % 100 + 2
     env = isolated_environment(tmp_path / 'ros_log', domain)
-    planner = start_node('planner_node', ['--params-file', PARAMS], env, tmp_path / 'planner.log')
-    servo = start_node('mock_servo_node', ['-p', f'output_dir:={tmp_path}'], env,
+    planner = start_node('ros.planner_node', ['--params-file', PARAMS], env,
+                         tmp_path / 'planner.log')
+    servo = start_node('ros.mock_servo_node', ['-p', f'output_dir:={tmp_path}'], env,
                        tmp_path / 'servo.log')
     try:
         with _client_on_domain(domain, 'single_waypoint_client') as (node, spin):

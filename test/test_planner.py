@@ -137,7 +137,7 @@ def test_every_feasible_plan_holds_its_limits_on_dense_samples(
 
 @pytest.mark.parametrize('iterations', [1, 3])
 def test_an_exhausted_iteration_budget_never_yields_an_unverified_plan(case_a, iterations):
-    from jerk_planner.core.sqp import SolverOptions
+    from jerk_planner.core.solvers.sqp import SolverOptions
     result = plan(case_a, options=SolverOptions(max_iterations=iterations,
                                                 activation_rounds=1))
     optimum = plan(case_a)
@@ -154,7 +154,7 @@ def test_a_solver_deadline_returns_the_verified_iterate_or_says_it_stopped():
     """Past its deadline SLSQP stops at its iterate, which is verified like any other (#7)."""
     from jerk_planner.core.planner import proportional_intervals
     from jerk_planner.core.problem import Limits, Problem
-    from jerk_planner.core.sqp import SolverOptions
+    from jerk_planner.core.solvers.sqp import SolverOptions
     waypoints = np.cumsum(np.random.default_rng(5).uniform(-0.05, 0.05, (8, 6)), axis=0)
     limits = Limits(np.full(6, 0.385), np.full(6, 3.0), np.full(6, 40.0))
     for duration, feasible_start in ((2.6, False), (3.0, True)):
@@ -181,7 +181,7 @@ def test_a_preempted_plan_stops_at_its_next_iteration_and_raises(formulation):
     """A newer request stops the solve in progress, also between the parts of a long path."""
     from jerk_planner.core.parts import plan_in_parts
     from jerk_planner.core.problem import Limits, Problem
-    from jerk_planner.core.sqp import Preempted, SolverOptions
+    from jerk_planner.core.solvers.sqp import Preempted, SolverOptions
     waypoints = np.cumsum(np.random.default_rng(5).uniform(-0.05, 0.05, (41, 6)), axis=0)
     limits = Limits(np.full(6, 0.385), np.full(6, 3.0), np.full(6, 40.0))
     problem = Problem(waypoints, limits, execution_time=12.0)
@@ -214,9 +214,10 @@ def test_an_infeasible_report_never_names_a_peak_worse_than_its_start():
 
 def _forced(monkeypatch, dense=None, full=None, reduced=None):
     """Make each solver that is given a result return it (intervals from the call's start)."""
-    from jerk_planner.core import dense_sqp, full_space, planner
-    from jerk_planner.core.full_space import NlpResult
-    from jerk_planner.core.sqp import SqpResult
+    from jerk_planner.core import planner
+    from jerk_planner.core.solvers import dense_sqp, full_space
+    from jerk_planner.core.solvers.full_space import NlpResult
+    from jerk_planner.core.solvers.sqp import SqpResult
     if dense is not None:
         monkeypatch.setattr(dense_sqp, 'solve_dense', lambda problem, start, *args, **kw:
                             NlpResult(start.intervals * dense[0], False, 40, dense[1],

@@ -24,12 +24,12 @@ import itertools
 import os
 import subprocess
 
+from jerk_planner.config_files import config_path
 from jerk_planner.core.poses import load_platform, poses_from_mapping
 from jerk_planner.core.problem_file import read_yaml
 from jerk_planner.core.stewart import strokes
 from jerk_planner.demo import joint_request, pose_request, roll_request
-from jerk_planner.launch import isolated_environment, start_node, stop_node, wait_until
-from jerk_planner.resources import config_path
+from jerk_planner.processes import isolated_environment, start_node, stop_node, wait_until
 import numpy as np
 import yaml
 
@@ -59,10 +59,10 @@ def _graph(tmp_path, planner=('--params-file', PARAMS), servo=None, domain=None)
     env = isolated_environment(tmp_path / f'ros_log_{domain}', domain)
     processes = []
     if planner is not None:
-        processes.append(start_node('planner_node', list(planner), env,
+        processes.append(start_node('ros.planner_node', list(planner), env,
                                     tmp_path / f'planner_{domain}.log'))
     if servo is not None:
-        processes.append(start_node('mock_servo_node', list(servo), env,
+        processes.append(start_node('ros.mock_servo_node', list(servo), env,
                                     tmp_path / f'servo_{domain}.log'))
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=domain)
@@ -170,7 +170,7 @@ def test_every_parameter_describes_itself_and_the_servo_gains_change_while_runni
 
 def _latched(node, topic, message_type):
     """Subscribe as `ros2 topic echo --qos-durability transient_local` does."""
-    from jerk_planner.planner_node import LATCHED
+    from jerk_planner.ros.planner_node import LATCHED
     received = []
     node.create_subscription(message_type, topic, received.append, LATCHED)
     return received
@@ -280,7 +280,7 @@ def test_a_servo_restarted_from_its_dump_writes_a_new_bag(tmp_path):
     env = isolated_environment(tmp_path / 'ros_log_refused', _domain())
     for name, reason in ((first[0].name, 'cannot create the bag directory (File exists)'),
                          ('../elsewhere', 'must name a folder inside output_dir')):
-        done = subprocess.run([sys.executable, '-m', 'jerk_planner.mock_servo_node',
+        done = subprocess.run([sys.executable, '-m', 'jerk_planner.ros.mock_servo_node',
                                '--ros-args', *servo, '-p', f'bag_name:={name}'], env=env,
                               capture_output=True, text=True, timeout=60)
         assert done.returncode == 2, done.stderr
@@ -301,7 +301,7 @@ def test_a_servo_started_after_a_plan_ended_does_not_execute_it(tmp_path):
         clock = node.get_clock()
         assert wait_until(lambda: clock.now().nanoseconds > end, WAIT, spin)
         env = isolated_environment(tmp_path / 'ros_log_late', domain)
-        servo = start_node('mock_servo_node', ['-p', f'output_dir:={tmp_path}'], env,
+        servo = start_node('ros.mock_servo_node', ['-p', f'output_dir:={tmp_path}'], env,
                            tmp_path / 'late_servo.log')
         try:
             statuses = []

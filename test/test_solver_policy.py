@@ -12,15 +12,15 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The solver policy's table is what plans report (jerk_planner.core.solver_policy)."""
+"""The solver policy's table is what plans report (jerk_planner.core.solvers.policy)."""
 from dataclasses import replace
 
-from jerk_planner.core import dense_sqp, full_space
 from jerk_planner.core.parts import plan_in_parts
 from jerk_planner.core.planner import plan
 from jerk_planner.core.problem import Anchoring, Mode
-from jerk_planner.core.solver_policy import for_parts, solvers
-from jerk_planner.core.sqp import SolverOptions
+from jerk_planner.core.solvers import dense_sqp, full_space
+from jerk_planner.core.solvers.policy import for_parts, solvers
+from jerk_planner.core.solvers.sqp import SolverOptions
 import numpy as np
 import pytest
 from support import smooth_problem

@@ -17,14 +17,13 @@
 import dataclasses
 
 from jerk_planner.cli import main
+from jerk_planner.config_files import config_path
 from jerk_planner.core.planner import plan
 from jerk_planner.core.poses import (load_platform, load_pose_problem, normalise_quaternions,
                                      platform_from_parameters, pose_problem, roll_trajectory)
 from jerk_planner.core.problem import ProblemError
 from jerk_planner.core.stewart import (check_reachable, condition_numbers, forward_kinematics,
-                                       inverse_jacobian, KinematicsError, leg_lengths,
-                                       strokes)
-from jerk_planner.resources import config_path
+                                       inverse_jacobian, KinematicsError, leg_lengths, strokes)
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation

@@ -27,12 +27,11 @@ import os
 from pathlib import Path
 import tempfile
 
+from jerk_planner.config_files import config_path
 from jerk_planner.core.poses import load_platform
-from jerk_planner.demo import (Client, published_on_time, roll_stream,
-                               send_until_acknowledged, stream_pose, stream_poses,
-                               wait_for_stream_end)
-from jerk_planner.launch import isolated_environment, start_node, stop_node
-from jerk_planner.resources import config_path
+from jerk_planner.demo import (Client, published_on_time, roll_stream, send_until_acknowledged,
+                               stream_pose, stream_poses, wait_for_stream_end)
+from jerk_planner.processes import isolated_environment, start_node, stop_node
 import numpy as np
 import pytest
 
@@ -52,11 +51,11 @@ def stream():
     from geometry_msgs.msg import PoseStamped
     work = Path(tempfile.mkdtemp(prefix='jerk_planner_stream_'))
     env = isolated_environment(work / 'ros_log', int(os.environ['ROS_DOMAIN_ID']))
-    planner = start_node('planner_node', ['--params-file', PARAMS, '-p', 'stream.horizon:=8',
-                                          '-p', f'stream.lead_time:={LEAD}'], env,
+    planner = start_node('ros.planner_node', ['--params-file', PARAMS, '-p', 'stream.horizon:=8',
+                                              '-p', f'stream.lead_time:={LEAD}'], env,
                          work / 'planner.log')
-    servo = start_node('mock_servo_node', ['-p', f'output_dir:={work}', '-p', 'bag_name:=bag',
-                                           '-p', 'settle_time:=0.1'], env, work / 'servo.log')
+    servo = start_node('ros.mock_servo_node', ['-p', f'output_dir:={work}', '-p', 'bag_name:=bag',
+                                               '-p', 'settle_time:=0.1'], env, work / 'servo.log')
     client = Client(decode_plans=False)
     publisher = client.node.create_publisher(PoseStamped, '/jerk_planner/pose_stream', 50)
     geometry = load_platform(PARAMS)

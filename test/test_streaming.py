@@ -20,10 +20,9 @@ import dataclasses
 from jerk_planner.core.problem import Limits
 from jerk_planner.core.request import MotionState
 from jerk_planner.core.sampling import sampled_peaks
-from jerk_planner.core.sqp import SolverOptions
-from jerk_planner.core.streaming import (
-    catch_up, horizon_problem, keeps_catching_up, newest_time, plan_horizon, run_stream,
-    STREAM_OPTIONS, StreamSettings)
+from jerk_planner.core.solvers.sqp import SolverOptions
+from jerk_planner.core.streaming import (catch_up, horizon_problem, keeps_catching_up, newest_time,
+                                         plan_horizon, run_stream, STREAM_OPTIONS, StreamSettings)
 import numpy as np
 import pytest
 

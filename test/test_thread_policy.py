@@ -26,13 +26,13 @@ STREAM_DIGEST = """
 import hashlib
 from jerk_planner import thread_policy
 thread_policy.apply()
+from jerk_planner.config_files import config_path
 from jerk_planner.core.planner_settings import PlannerSettings
 from jerk_planner.core.poses import load_platform, roll_trajectory, ros_parameters
 from jerk_planner.core.problem_file import read_yaml
 from jerk_planner.core.stewart import check_reachable
 from jerk_planner.core.streaming import run_stream
 from jerk_planner.experiment import STREAMS
-from jerk_planner.resources import config_path
 params = config_path('stewart_platform.yaml')
 settings = PlannerSettings.from_parameters(ros_parameters(read_yaml(params)))
 geometry = load_platform(params)

@@ -50,9 +50,9 @@ from .constraints import exact_peaks
 from .planner import Plan, plan, PlanStatus, proportional_intervals
 from .problem import Boundary, Mode, Problem, ProblemError
 from .sampling import sample, sampled_peaks, within_limits
-from .solver_policy import for_parts
+from .solvers.policy import for_parts
+from .solvers.sqp import SolverOptions
 from .spline import KnotSpline
-from .sqp import SolverOptions
 
 
 def nominal_times(problem: Problem, duration: float) -> np.ndarray:

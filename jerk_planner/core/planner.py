@@ -43,15 +43,15 @@ import time
 
 import numpy as np
 
-from . import dense_sqp, full_space
 from .constraints import exact_peaks, limit_ratio_jacobian, limit_ratios, Peaks
 from .objective import jerk_integral, jerk_integral_gradient
 from .problem import LIMIT_NAMES, Mode, Problem, ProblemError
 from .sampling import sample, sampled_peaks, Samples, within_limits
-from .solver_policy import (MIN_TIME_DENSE_STARTS, MIN_TIME_STARTS, MIN_TIME_UNCAPPED_STARTS,
-                            minimum_time_iterations, solvers)
+from .solvers import dense_sqp, full_space
+from .solvers.policy import (MIN_TIME_DENSE_STARTS, MIN_TIME_STARTS, MIN_TIME_UNCAPPED_STARTS,
+                             minimum_time_iterations, solvers)
+from .solvers.sqp import IntervalModel, minimize_sqp, Preempted, SolverOptions, SqpResult
 from .spline import KnotSpline
-from .sqp import IntervalModel, minimize_sqp, Preempted, SolverOptions, SqpResult
 
 logger = logging.getLogger(__name__)
 

@@ -29,12 +29,11 @@ import math
 import numpy as np
 
 from .parts import plan_in_parts
-from .planner import (evaluate, Plan, plan, PlanStatus, proportional_intervals,
-                      scaled_feasible_time)
+from .planner import evaluate, Plan, plan, PlanStatus, proportional_intervals, scaled_feasible_time
 from .problem import (Anchoring, Boundary, check_travel_time, check_waypoints, Mode, Problem,
                       ProblemError)
-from .solver_policy import minimum_time_first
-from .sqp import SolverOptions
+from .solvers.policy import minimum_time_first
+from .solvers.sqp import SolverOptions
 from .stewart import outside_stroke_range
 
 

@@ -43,7 +43,7 @@ from .planner import anchored_intervals, evaluate, Plan, plan, PlanStatus
 from .problem import Anchoring, Boundary, Limits, Mode, Problem
 from .request import MotionState
 from .sampling import sample_times, Samples
-from .sqp import SolverOptions
+from .solvers.sqp import SolverOptions
 
 #: Estimated end velocity and acceleration are capped at this share of their limits.
 END_STATE_CAP = 0.9

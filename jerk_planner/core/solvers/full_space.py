@@ -49,8 +49,8 @@ import importlib.util
 
 import numpy as np
 
-from .problem import Problem
-from .spline import KnotSpline
+from ..problem import Problem
+from ..spline import KnotSpline
 
 #: Up to this many intervals the solver's functions are expanded into scalar expressions
 #: (casadi SX), whose calls cost less than the MX ones of the mapped intervals.

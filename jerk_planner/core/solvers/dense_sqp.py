@@ -42,9 +42,9 @@ import functools
 import numpy as np
 
 from .full_space import NlpResult, velocity_extremum
-from .objective import jerk_integral
-from .problem import Problem
-from .spline import KnotSpline
+from ..objective import jerk_integral
+from ..problem import Problem
+from ..spline import KnotSpline
 
 #: Above this many intervals the expressions (every row depends on every h) make each
 #: iteration slower than IPOPT's in full space.

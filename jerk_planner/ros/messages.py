@@ -19,8 +19,8 @@ from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from rclpy.serialization import deserialize_message
 from trajectory_msgs.msg import JointTrajectory
 
-from .cdr import decode_joint_trajectory
-from .trajectory_messages import in_joint_order, NANOSECONDS, sampled_trajectory
+from ..codec.cdr import decode_joint_trajectory
+from ..codec.trajectory_messages import in_joint_order, NANOSECONDS, sampled_trajectory
 
 
 def duration_message(nanoseconds: int) -> Duration:

@@ -32,11 +32,11 @@ import sys
 import numpy as np
 
 from .bag import BagError, read_messages
-from .core.feedback import FeedbackRun, GAP_PERIODS, match_feedback
-from .core.problem import Limits
-from .core.tracking import tracking_report, TrackingReport
-from .report import table
-from .trajectory_messages import sampled_trajectory, time_nanoseconds
+from ..codec.trajectory_messages import sampled_trajectory, time_nanoseconds
+from ..core.feedback import FeedbackRun, GAP_PERIODS, match_feedback
+from ..core.problem import Limits
+from ..core.tracking import tracking_report, TrackingReport
+from ..tables import table
 
 COMMANDED = '/mock_servo/commanded'
 ACTUAL = '/mock_servo/actual'

@@ -51,21 +51,20 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
-from . import thread_policy
-from .cdr import encode_joint_trajectory
-from .core.planner import prepare_solvers
-from .core.planner_settings import DEFAULTS, DESCRIPTIONS, PlannerSettings, RANGES, READ_ONLY
-from .core.poses import PLATFORM_DESCRIPTIONS, PLATFORM_KEYS
-from .core.problem import Mode, ProblemError
-from .core.request import (check_request, check_strokes, MotionState, NothingToPlan,
-                           plan_request)
-from .core.sqp import Preempted, SolverOptions
-from .core.stewart import check_reachable, KinematicsError
-from .core.streaming import (horizon_problem, keeps_catching_up, newest_time, plan_horizon,
-                             STREAM_OPTIONS, with_stop)
 from .messages import diagnostic_status, NANOSECONDS, sampled_trajectory_from_cdr
-from .waypoint_messages import (joint_waypoints_from_message, path_from_message,
-                                pose_arrays, poses_from_message)
+from .. import thread_policy
+from ..codec.cdr import encode_joint_trajectory
+from ..codec.waypoint_messages import (joint_waypoints_from_message, path_from_message,
+                                       pose_arrays, poses_from_message)
+from ..core.planner import prepare_solvers
+from ..core.planner_settings import DEFAULTS, DESCRIPTIONS, PlannerSettings, RANGES, READ_ONLY
+from ..core.poses import PLATFORM_DESCRIPTIONS, PLATFORM_KEYS
+from ..core.problem import Mode, ProblemError
+from ..core.request import check_request, check_strokes, MotionState, NothingToPlan, plan_request
+from ..core.solvers.sqp import Preempted, SolverOptions
+from ..core.stewart import check_reachable, KinematicsError
+from ..core.streaming import (horizon_problem, keeps_catching_up, newest_time, plan_horizon,
+                              STREAM_OPTIONS, with_stop)
 
 LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                      reliability=ReliabilityPolicy.RELIABLE,

@@ -22,7 +22,7 @@ elapsed in each timer tick, so the simulated rate is exact whatever the timer's 
 samples are stamped on the trajectory's own time base. Publishes ``~/joint_states`` and
 its status on ``/diagnostics``, and the newest trajectory it received, as received, on
 ``~/active_trajectory`` (latched), so that a planner restarted mid-motion can take over
-from the command it is executing. Logs to a rosbag2 MCAP bag (see :mod:`jerk_planner.bag`):
+from the command it is executing. Logs to a rosbag2 MCAP bag (see :mod:`jerk_planner.bags.bag`):
 the received trajectories, waypoints and planner diagnostics as raw CDR, and per servo
 step the commanded state, the actual state and the tracking error as
 ``sensor_msgs/JointState`` on ``/mock_servo/commanded``, ``/mock_servo/actual`` and
@@ -51,14 +51,14 @@ from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from . import thread_policy
-from .bag import BagError
-from .core.execution import TrajectoryExecutor
-from .core.problem import ProblemError
-from .core.servo_model import ActuatorParameters, ServoModel
 from .messages import diagnostic_status, NANOSECONDS, sampled_trajectory_from_cdr
 from .planner_node import LATCHED, TRAJECTORY_QOS
-from .servo_log import open_servo_bag, RAW_TOPICS, TRAJECTORY_TOPIC, write_step
+from .. import thread_policy
+from ..bags.bag import BagError
+from ..bags.servo_log import open_servo_bag, RAW_TOPICS, TRAJECTORY_TOPIC, write_step
+from ..core.execution import TrajectoryExecutor
+from ..core.problem import ProblemError
+from ..core.servo_model import ActuatorParameters, ServoModel
 
 
 def confined_bag_directory(root, name) -> Path:

@@ -28,8 +28,8 @@ import numpy as np
 from scipy.optimize import Bounds, minimize
 
 from . import full_space
-from .problem import Problem
-from .spline import KnotSpline, solve_spline, spline_sensitivity, SplineSensitivity
+from ..problem import Problem
+from ..spline import KnotSpline, solve_spline, spline_sensitivity, SplineSensitivity
 
 
 class IntervalModel:

@@ -29,7 +29,7 @@ import subprocess
 import sys
 import time
 
-from .resources import config_path
+from .config_files import config_path
 
 
 def isolated_environment(log_dir, domain_id=None) -> dict:
@@ -62,7 +62,7 @@ def this_process_in(env):
 
 
 def start_node(module: str, arguments, env, log_path) -> subprocess.Popen:
-    """Start ``python -m jerk_planner.<module> --ros-args ...`` with output to a log file."""
+    """Start ``python -m jerk_planner.<module> --ros-args ...`` (``ros.planner_node``), logged."""
     Path(log_path).parent.mkdir(parents=True, exist_ok=True)
     log = open(log_path, 'w')
     return subprocess.Popen([sys.executable, '-m', f'jerk_planner.{module}', '--ros-args',

@@ -21,7 +21,7 @@ mcap_ros2's decoded ones (bag analysis) alike.
 
 import numpy as np
 
-from .core.execution import SampledTrajectory
+from ..core.execution import SampledTrajectory
 
 NANOSECONDS = 1_000_000_000
 

@@ -21,8 +21,8 @@ and mcap_ros2's decoded ones (bag replay) alike.
 
 import numpy as np
 
-from .core.poses import normalise_quaternions
-from .core.problem import ProblemError
+from ..core.poses import normalise_quaternions
+from ..core.problem import ProblemError
 
 NANOSECONDS = 1_000_000_000
 

@@ -48,8 +48,8 @@ from dataclasses import replace
 
 from . import full_space
 from .dense_sqp import DENSE_MAX_INTERVALS
-from .problem import Problem
 from .sqp import SolverOptions
+from ..problem import Problem
 
 #: The dense SQP's minimum-time starts: the proportional shape (paper Eq. 20) at half its
 #: time-scaling minimum T. On the 200 recorded node requests (test/data/node_requests) it

@@ -28,15 +28,15 @@ from pathlib import Path
 import numpy as np
 
 from .bag import BagError, read_messages
-from .core.planner_settings import PlannerSettings
-from .core.poses import ros_parameters
-from .core.problem_file import read_yaml
-from .core.request import MotionState, plan_request
-from .core.servo_model import ActuatorParameters, ServoModel
-from .core.stewart import check_reachable
 from .servo_log import open_servo_bag, write_limits, write_step, write_trajectory
-from .waypoint_messages import (joint_waypoints_from_message, path_from_message,
-                                poses_from_message)
+from ..codec.waypoint_messages import (joint_waypoints_from_message, path_from_message,
+                                       poses_from_message)
+from ..core.planner_settings import PlannerSettings
+from ..core.poses import ros_parameters
+from ..core.problem_file import read_yaml
+from ..core.request import MotionState, plan_request
+from ..core.servo_model import ActuatorParameters, ServoModel
+from ..core.stewart import check_reachable
 
 REQUEST_TOPICS = ('/jerk_planner/waypoints', '/jerk_planner/joint_waypoints',
                   '/jerk_planner/path')
