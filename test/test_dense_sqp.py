@@ -17,12 +17,13 @@ from pathlib import Path
 
 from jerk_planner.config_files import config_path
 from jerk_planner.core.constraints import exact_peaks
-from jerk_planner.core.planner import (plan, PlanStatus, prepare_solvers, proportional_intervals,
+from jerk_planner.core.planner import (minimum_time_intervals, plan, PlanStatus,
+                                       prepare_solvers, proportional_intervals,
                                        scaled_feasible_time, SOLVER_MARGIN)
 from jerk_planner.core.problem import Boundary
 from jerk_planner.core.problem_file import load_problem
-from jerk_planner.core.solvers import dense_sqp, full_space
-from jerk_planner.core.solvers.sqp import SolverOptions
+from jerk_planner.core.solvers import dense_sqp, full_space, vertex
+from jerk_planner.core.solvers.sqp import IntervalModel, SolverOptions
 from jerk_planner.core.spline import solve_spline
 import numpy as np
 import pytest
@@ -131,3 +132,26 @@ def test_a_minimum_time_whose_step_vanished_at_a_vertex_is_converged():
     assert 1 - 1e-6 < ratios <= 1.0
     ipopt = plan(problem, options=FULL_SPACE)
     assert result.intervals.sum() == pytest.approx(ipopt.execution_time, abs=problem.servo_period)
+
+
+def test_an_unconverged_minimum_time_is_moved_onto_its_active_rows_at_ipopts_t():
+    """The SQP crawls at the vertex; its iterate, moved onto the active rows, is a KKT point."""
+    problem = load_problem(Path(__file__).parent / 'data' / 'crawling_minimum_time.yaml')
+    model = IntervalModel(problem)
+    shape = proportional_intervals(problem)
+    start = shape * scaled_feasible_time(problem, shape) / 2
+    result = dense_sqp.solve_dense(problem, model.spline(start), SOLVER_MARGIN,
+                                   jerk_weight=0.0, time_weight=1.0)
+    assert not result.converged
+    assert not exact_peaks(model.spline(result.intervals), problem.limits).ratios.max() <= 1
+    moved = vertex.onto_active_rows(model, result.intervals, SOLVER_MARGIN)
+    assert exact_peaks(model.spline(moved), problem.limits).ratios.max() <= 1.0
+    assert vertex.stationarity(model, moved) < 1e-2
+    ipopt = minimum_time_intervals(problem, FULL_SPACE)
+    assert vertex.stationarity(model, ipopt) < 1e-4
+    assert moved.sum() == pytest.approx(ipopt.sum(), rel=1e-3)
+    # Not a KKT point: the feasible start, far above the minimum.
+    assert vertex.stationarity(model, start * 2) > 0.5
+    planned = plan(problem)
+    assert planned.solver == 'dense_sqp' and planned.converged
+    assert planned.execution_time <= ipopt.sum() + problem.servo_period * (1 + 1e-9)

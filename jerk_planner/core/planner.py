@@ -47,7 +47,7 @@ from .constraints import exact_peaks, limit_ratio_jacobian, limit_ratios, Peaks
 from .objective import jerk_integral, jerk_integral_gradient
 from .problem import LIMIT_NAMES, Mode, Problem, ProblemError
 from .sampling import sample, sampled_peaks, Samples, within_limits
-from .solvers import dense_sqp, full_space
+from .solvers import dense_sqp, full_space, vertex
 from .solvers.policy import (MIN_TIME_DENSE_STARTS, MIN_TIME_STARTS, MIN_TIME_UNCAPPED_STARTS,
                              minimum_time_iterations, solvers)
 from .solvers.sqp import IntervalModel, minimize_sqp, Preempted, SolverOptions, SqpResult
@@ -55,6 +55,12 @@ from .spline import KnotSpline
 
 logger = logging.getLogger(__name__)
 
+#: A minimum time the dense SQP did not converge to is kept, moved onto its active limit
+#: rows, when its KKT residual (relative to |grad T|) is at most this. On 200 4-pose node
+#: requests taking over 30 ms into the previous plan (the latency bench's kind), 101 of the
+#: SQP's 179 unconverged minimum times were kept, each within 0.08 % of IPOPT's T, in about
+#: 8 ms where IPOPT takes about 60; with 1e-3, 67; on the recorded requests 4 of 14.
+STATIONARITY_TOLERANCE = 1e-2
 #: The solver aims this fraction inside every limit, so that SLSQP's round-off on active
 #: rows never shows as a sample beyond the limit; verification is strict.
 SOLVER_MARGIN = 1e-7
@@ -766,12 +772,25 @@ def _shortest_feasible_iterate(model, h0, options):
 
 
 def _minimum_time_dense(model, start, options):
-    """Return the dense SQP's minimum-time intervals and result from ``start``, or None."""
+    """
+    Return the dense SQP's minimum-time intervals and result from ``start``, or None.
+
+    Where the SQP ends unconverged, its last iterate is moved onto its active limit rows
+    and kept if it is then within :data:`STATIONARITY_TOLERANCE` of a KKT point
+    (:mod:`.solvers.vertex`); its result says so.
+    """
     problem = model.problem
     result = dense_sqp.solve_dense(
         problem, model.spline(np.maximum(start, problem.min_interval)), SOLVER_MARGIN,
         max_iterations=min(options.max_iterations, dense_sqp.MAX_ITERATIONS),
         jerk_weight=0.0, time_weight=1.0)
+    if not result.converged:
+        intervals = vertex.onto_active_rows(model, result.intervals, SOLVER_MARGIN)
+        residual = vertex.stationarity(model, intervals)
+        if residual <= STATIONARITY_TOLERANCE:
+            result = replace(result, intervals=intervals, converged=True, message=(
+                f'{result.message}, then onto its active limit rows (KKT residual '
+                f'{residual:.1e})'))
     if not result.converged or not _exactly_feasible(model.spline(result.intervals), problem):
         logger.info('dense SQP minimum time ended with %s; solving in full space',
                     result.message)

@@ -1,0 +1,87 @@
+# Copyright 2026 jerk_planner developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+A minimum time's last SQP iterate moved onto its active limit rows, and its stationarity.
+
+A minimum time (paper Eq. 13 with T free) is a vertex: as many active limit rows (Eq.
+16-19, :func:`.constraints.limit_ratios`) and interval bounds as intervals. Where the
+optimum is not unique (two virtual intervals that trade time with no limit active between
+them) and two legs' jerk rows are nearly parallel, the dense SQP crawls near the vertex
+without converging, its iterate a little beyond a jerk limit. :func:`onto_active_rows`
+moves it onto the rows within :data:`ACTIVE_BAND` of their limit by least-norm Gauss-Newton
+steps, and :func:`stationarity` says how far the point is from a KKT point of the minimum
+time, the multipliers found by bounded least squares.
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.optimize import lsq_linear
+
+from .sqp import IntervalModel
+from ..constraints import limit_ratio_jacobian, limit_ratios
+
+#: Rows within this much of their limit (ratio) are moved onto it.
+ACTIVE_BAND = 1e-3
+#: Gauss-Newton steps at most.
+STEPS = 4
+#: Rows within this much of their limit count as active in :func:`stationarity`.
+STATIONARITY_BAND = 1e-4
+
+
+def onto_active_rows(model: IntervalModel, intervals, margin: float) -> np.ndarray:
+    """
+    Return ``intervals`` (s) moved onto their near-active limit rows, aimed at 1 - margin.
+
+    Each step is the least-norm solution of the linearised rows, so that it does not move
+    along the directions in which T is flat; stops once every limit holds.
+    """
+    problem = model.problem
+    h = np.maximum(np.asarray(intervals, dtype=float), problem.min_interval)
+    for _ in range(STEPS):
+        spline, sensitivity = model.sensitivity(h)
+        ratios = limit_ratios(spline, problem.limits)
+        if np.abs(ratios).max() <= 1.0:
+            break
+        active = np.abs(ratios) > 1 - ACTIVE_BAND
+        jacobian = limit_ratio_jacobian(spline, sensitivity, problem.limits)[active]
+        target = np.sign(ratios[active]) * (1 - margin) - ratios[active]
+        step = np.linalg.lstsq(jacobian, target, rcond=1e-10)[0]
+        h = np.maximum(h + step, problem.min_interval)
+    return h
+
+
+def stationarity(model: IntervalModel, intervals) -> float:
+    """
+    Return the KKT residual of the minimum time at ``intervals``, relative to |grad T|.
+
+    The least ||grad T + sum of multipliers x gradients of the active rows and bounds||
+    over non-negative multipliers, divided by |grad T| = sqrt(K): 0 at a KKT point.
+    """
+    problem = model.problem
+    h = np.asarray(intervals, dtype=float)
+    spline, sensitivity = model.sensitivity(h)
+    ratios = limit_ratios(spline, problem.limits)
+    active = np.abs(ratios) >= 1 - STATIONARITY_BAND
+    rows = np.sign(ratios[active])[:, None] * limit_ratio_jacobian(
+        spline, sensitivity, problem.limits)[active]
+    at_bound = h - problem.min_interval <= 1e-9 * problem.min_interval
+    gradients = np.hstack([rows.T, -np.eye(h.size)[:, at_bound]])
+    gradient = np.ones(h.size)
+    if gradients.shape[1] == 0:
+        return 1.0
+    with np.errstate(invalid='ignore', over='ignore'):
+        multipliers = lsq_linear(gradients, -gradient, bounds=(0, np.inf)).x
+        residual = np.linalg.norm(gradients @ multipliers + gradient) / np.sqrt(h.size)
+    return float(residual) if np.isfinite(residual) else np.inf
