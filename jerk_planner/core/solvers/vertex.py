@@ -34,8 +34,9 @@ from ..constraints import limit_ratio_jacobian, limit_ratios
 
 #: Rows within this much of their limit (ratio) are moved onto it.
 ACTIVE_BAND = 1e-3
-#: Gauss-Newton steps at most.
+#: Gauss-Newton steps at most, and the halvings of each.
 STEPS = 4
+HALVINGS = 5
 #: Rows within this much of their limit count as active in :func:`stationarity`.
 STATIONARITY_BAND = 1e-4
 
@@ -45,20 +46,32 @@ def onto_active_rows(model: IntervalModel, intervals, margin: float) -> np.ndarr
     Return ``intervals`` (s) moved onto their near-active limit rows, aimed at 1 - margin.
 
     Each step is the least-norm solution of the linearised rows, so that it does not move
-    along the directions in which T is flat; stops once every limit holds.
+    along the directions in which T is flat, halved until the worst ratio decreases (at most
+    :data:`HALVINGS` times); stops once every limit holds or no step helps.
     """
     problem = model.problem
     h = np.maximum(np.asarray(intervals, dtype=float), problem.min_interval)
+
+    def worst(h):
+        return np.abs(limit_ratios(model.spline(h), problem.limits)).max()
     for _ in range(STEPS):
         spline, sensitivity = model.sensitivity(h)
         ratios = limit_ratios(spline, problem.limits)
-        if np.abs(ratios).max() <= 1.0:
+        current = np.abs(ratios).max()
+        if current <= 1.0:
             break
         active = np.abs(ratios) > 1 - ACTIVE_BAND
         jacobian = limit_ratio_jacobian(spline, sensitivity, problem.limits)[active]
         target = np.sign(ratios[active]) * (1 - margin) - ratios[active]
         step = np.linalg.lstsq(jacobian, target, rcond=1e-10)[0]
-        h = np.maximum(h + step, problem.min_interval)
+        for _ in range(HALVINGS + 1):
+            trial = np.maximum(h + step, problem.min_interval)
+            if worst(trial) < current:
+                break
+            step = step / 2
+        else:
+            break
+        h = trial
     return h
 
 
