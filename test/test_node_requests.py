@@ -105,6 +105,18 @@ def test_the_dense_sqp_minimum_time_is_ipopts_on_the_recorded_requests(recorded)
     assert dense >= 45
 
 
+@pytest.mark.parametrize('index', [1, 5, 7])
+def test_a_fixed_time_near_its_minimum_is_solved_by_the_dense_sqp(recorded, index):
+    """The proportional shape breaks the limits there; the minimum-time intervals start it."""
+    problem = recorded[index]
+    duration = 1.02 * minimum_time_intervals(problem).sum()
+    fixed = dataclasses.replace(problem, mode=Mode.FIXED_TIME, execution_time=duration)
+    result = plan(fixed)
+    assert result.feasible and result.converged and result.solver == 'dense_sqp'
+    ipopt = plan(fixed, options=SolverOptions(formulation='full_space'))
+    assert ipopt.feasible and result.objective <= ipopt.objective * (1 + 1e-6)
+
+
 REFUSED = sorted((Path(__file__).parent / 'data' / 'refused_requests').glob('*.yaml'))
 
 

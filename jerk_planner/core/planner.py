@@ -28,7 +28,7 @@ The paper's SQP-F is, with casadi installed, SQP with an exact Hessian over h fo
 via points (:mod:`.dense_sqp`) and IPOPT on the full-space formulation for more
 (:mod:`.full_space`); otherwise, and as their fallback, scipy's SLSQP over h with exact
 gradients (the reduced formulation, here). Which of them runs for which problem, and in
-what order they fall back, is :mod:`.solver_policy`'s table. A request whose limits cannot
+what order they fall back, is :mod:`.solvers.policy`'s table. A request whose limits cannot
 all hold is a result, not an exception: it names the limit and joint that fail, the least
 ratio of peak to limit found at the requested T, and the minimum feasible T. Every
 returned plan is checked on dense samples at the servo period.
@@ -49,7 +49,7 @@ from .problem import LIMIT_NAMES, Mode, Problem, ProblemError
 from .sampling import sample, sampled_peaks, Samples, within_limits
 from .solvers import dense_sqp, full_space, vertex
 from .solvers.policy import (MIN_TIME_DENSE_STARTS, MIN_TIME_STARTS, MIN_TIME_UNCAPPED_STARTS,
-                             minimum_time_iterations, solvers)
+                             minimum_time_first, minimum_time_iterations, solvers)
 from .solvers.sqp import IntervalModel, minimize_sqp, Preempted, SolverOptions, SqpResult
 from .spline import KnotSpline
 
@@ -696,9 +696,9 @@ def _solve_min_time(model, options):
     """
     Phase: minimise T = sum h subject to the limits.
 
-    With few intervals the dense SQP runs first (:data:`.solver_policy.MIN_TIME_DENSE_STARTS`).
+    With few intervals the dense SQP runs first (:data:`.solvers.policy.MIN_TIME_DENSE_STARTS`).
     Then in full space IPOPT starts from the time-scaled proportional shape (feasible or
-    not), then, failing that, from the others of :data:`.solver_policy.MIN_TIME_STARTS`; an
+    not), then, failing that, from the others of :data:`.solvers.policy.MIN_TIME_STARTS`; an
     answer is kept when it converged and meets every limit exactly. Otherwise the reduced
     solver runs, from a feasible start: without rest at both ends, time scaling is not exact
     and SLSQP works on h directly; the shortest feasible iterate it evaluates is kept, so the
@@ -709,10 +709,7 @@ def _solve_min_time(model, options):
     feasible = functools.cache(lambda: _feasible_start(model))
     formulations = solvers(problem, options, 'min_time')
     if 'full_space' in formulations:
-        scaled = _scaled_shape(model)
-        starts = {'scaled': lambda: scaled, 'feasible': feasible,
-                  'uniform': lambda: np.full(scaled.size, scaled.sum() / scaled.size),
-                  'half': lambda: scaled / 2, 'quarter': lambda: scaled / 4}
+        starts = _minimum_time_starts(model, feasible)
         for name in MIN_TIME_DENSE_STARTS * ('dense_sqp' in formulations):
             found = None if options.should_stop else _minimum_time_dense(
                 model, starts[name](), options)
@@ -769,6 +766,36 @@ def _shortest_feasible_iterate(model, h0, options):
         h0 / scale, options)
     objective(result.x)
     return best['intervals'], result
+
+
+def _minimum_time_starts(model, feasible):
+    """Return the minimum-time starts by name (solvers.policy), each a function of nothing."""
+    scaled = _scaled_shape(model)
+    return {'scaled': lambda: scaled, 'feasible': feasible,
+            'uniform': lambda: np.full(scaled.size, scaled.sum() / scaled.size),
+            'half': lambda: scaled / 2, 'quarter': lambda: scaled / 4}
+
+
+def _start_near_minimum_time(model, h0, options):
+    """
+    Return the fixed-time start: ``h0`` (s), or the minimum-time intervals stretched to T.
+
+    Below the time-scaling T of the proportional shape (a moving start, T near its minimum)
+    that shape breaks the limits and the dense SQP often fails from it; the dense SQP's
+    minimum time, a few milliseconds, then starts it instead when it is no longer than T
+    (:func:`.solvers.policy.minimum_time_first`). On the recorded node requests at 1.02 x
+    their minimum T: the dense SQP solves 185 of 200 from it, 118 from the shape.
+    """
+    problem = model.problem
+    duration = h0.sum()
+    if 'dense_sqp' not in solvers(problem, options) or options.should_stop or not (
+            minimum_time_first(problem, scaled_feasible_time(problem, h0 / duration))):
+        return h0
+    starts = _minimum_time_starts(model, lambda: None)
+    found = _minimum_time_dense(model, starts[MIN_TIME_DENSE_STARTS[0]](), options)
+    if found is None or found[0].sum() > duration:
+        return h0
+    return found[0] * (duration / found[0].sum())
 
 
 def _minimum_time_dense(model, start, options):
@@ -1089,7 +1116,8 @@ def _plan(problem: Problem, initial_intervals, options: SolverOptions) -> Plan:
         if initial_intervals is None and _is_anchored(problem):
             h0 = anchored_intervals(problem)
         elif initial_intervals is None:
-            h0 = proportional_intervals(problem, duration)
+            h0 = _start_near_minimum_time(model, proportional_intervals(problem, duration),
+                                          options)
         else:
             h0 = np.asarray(initial_intervals, dtype=float)
             h0 = h0 * duration / h0.sum()

@@ -250,7 +250,7 @@ def _plan_or_extend(problem, settings, options, times):
     """
     Plan a fixed-time request, or at its minimum feasible T where its own T is too short.
 
-    A short request (:func:`.solver_policy.minimum_time_first`) whose T is below the one at
+    A short request (:func:`.solvers.policy.minimum_time_first`) whose T is below the one at
     which the time-scaled proportional shape (paper Eq. 20) meets every limit may well be
     infeasible, so its minimum time is solved first: an infeasible request then costs that
     solve and one fixed-time solve, not a failed solve at its own T as well (a 20 ms

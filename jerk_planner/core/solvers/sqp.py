@@ -89,7 +89,7 @@ class SolverOptions:
         verifies that iterate like any other, so a late answer is never an unverified one.
     fall_back : bool
         Whether a solver that fails hands over to the next of the policy's table
-        (:mod:`.solver_policy`); False: the first solver's verified iterate, or the start
+        (:mod:`.policy`); False: the first solver's verified iterate, or the start
         intervals (a polish of intervals that already meet every limit).
     preempted : callable or None
         Returns True once the plan is no longer wanted (a newer request arrived): every
