@@ -383,6 +383,26 @@ def test_a_newer_request_preempts_a_long_solve(tmp_path):
                                            if m.startswith('fixed_time')), messages
 
 
+def test_a_request_as_slow_as_the_last_of_its_size_is_solved_once(tmp_path):
+    """A solve longer than half the lead is redone with a longer lead, unless foreseen."""
+    import re
+    from geometry_msgs.msg import PoseArray
+    with _graph(tmp_path, planner=NO_SERVO) as (node, spin, _):
+        publisher = node.create_publisher(PoseArray, '/jerk_planner/waypoints', 10)
+        messages, plans = _listen(node)
+        path = 2.0 * np.sin(np.linspace(0, 4 * np.pi, 300))
+        _publish_until_planned(spin, publisher, _roll_poses(path), plans)
+        publisher.publish(_roll_poses(-0.75 * path))
+        assert wait_until(lambda: len(plans) >= 2, WAIT, spin), messages
+        log = next(tmp_path.glob('planner_*.log'))
+        pattern = (r'published \(waypoints\) ([0-9.]+) ms after the request arrived '
+                   r'\(solved in ([0-9.]+) ms')
+        assert wait_until(lambda: len(re.findall(pattern, log.read_text())) >= 2, WAIT, spin)
+        published, solved = map(float, re.findall(pattern, log.read_text())[-1])
+        # Solved twice, it would be published after about twice its solve.
+        assert solved > 50 and published < 1.5 * solved, log.read_text()
+
+
 def test_the_node_answers_while_a_replan_is_planned(tmp_path):
     """A replan awaits its plan; meanwhile parameters and requests are still served."""
     from geometry_msgs.msg import PoseArray

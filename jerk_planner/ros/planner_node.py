@@ -302,6 +302,7 @@ class PlannerNode(Node):
         self._protected = self._preempting = False
         self._last_request = None
         self._running = None
+        self._solve_times = {}
         self._stopping = False
         self._worker = threading.Thread(target=self._work, name='planner', daemon=True)
         self._worker.start()
@@ -583,9 +584,15 @@ class PlannerNode(Node):
         A plan that takes over from a running one in the past would make the servo join it
         part-way, breaking continuity; so unless half the lead time is still left for
         transport when planning ends, the request is planned again with a lead of twice
-        the measured solve time. A first plan just starts later.
+        the measured solve time. A first plan just starts later. The first attempt of a
+        request takes that longer lead already where the last request of as many waypoints
+        needed it: a 100-pose request solved in 0.5 s was otherwise solved twice, and
+        published after 1-2 s.
         """
         lead = settings.replan_lead_time
+        previous = self._solve_times.get(request.waypoints.shape[0])
+        if previous is not None and previous > settings.replan_lead_time / 2:
+            lead = settings.replan_lead_time + 2 * previous
         for _ in range(MAX_PLANNING_ATTEMPTS):
             started = time.monotonic()
             stamp, start = self._takeover(settings, lead)
@@ -606,6 +613,7 @@ class PlannerNode(Node):
             result = plan_request(settings, request.waypoints, request.duration, start,
                                   SolverOptions(preempted=self._preempted),
                                   cycle=request.cycle, times=request.times)
+            self._solve_times[request.waypoints.shape[0]] = time.monotonic() - started
             if not result.feasible:
                 return result, stamp, None
             messages = self._messages(result, stamp, settings)
