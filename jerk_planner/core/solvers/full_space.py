@@ -63,7 +63,6 @@ STOPPED = 'User_Requested_Stop'
 INFEASIBLE = 'Infeasible_Problem_Detected'
 
 
-@functools.lru_cache(maxsize=1)
 @functools.cache
 def available() -> bool:
     """Whether casadi (and with it IPOPT) is installed (asked once: every solve asks)."""
