@@ -408,7 +408,7 @@ def _latency_rows(requests: int, arguments):
         send_until_acknowledged(client, client.poses, home, 30.0)
         rng = np.random.default_rng(0)
         for count in (4, 100):
-            latencies, refused, jerks = [], [], []
+            latencies, refused, timed_plans = [], [], []
             for index in range(requests):
                 amplitude = rng.uniform(1, 3) * (-1) ** index
                 request = roll_request(geometry, amplitude * np.sin(
@@ -423,10 +423,10 @@ def _latency_rows(requests: int, arguments):
                     refused.append(client.planner_messages[-1])
                     continue
                 latencies.append(arrivals[-1] - started)
-                jerks.append(plans[-1])
+                timed_plans.append(plans[-1])
             rows.append({'poses': count, 'requests': requests, 'refused': refused,
                          'jerk_integral_p50': float(np.median([
-                             _sampled_jerk_integral(data, period) for data in jerks])),
+                             _sampled_jerk_integral(data, period) for data in timed_plans])),
                          'p50_ms': float(np.percentile(latencies, 50) * 1e3),
                          'p99_ms': float(np.percentile(latencies, 99) * 1e3),
                          'max_ms': float(np.max(latencies) * 1e3)})

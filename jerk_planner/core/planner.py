@@ -710,11 +710,12 @@ def _solve_min_time(model, options):
     formulations = solvers(problem, options, 'min_time')
     if 'full_space' in formulations:
         starts = _minimum_time_starts(model, feasible)
-        for name in MIN_TIME_DENSE_STARTS * ('dense_sqp' in formulations):
-            found = None if options.should_stop else _minimum_time_dense(
-                model, starts[name](), options)
-            if found is not None:
-                return found
+        if 'dense_sqp' in formulations:
+            for name in MIN_TIME_DENSE_STARTS:
+                found = None if options.should_stop else _minimum_time_dense(
+                    model, starts[name](), options)
+                if found is not None:
+                    return found
         cap = minimum_time_iterations(problem)
         # Each start under the policy's cap, then again under the options' own, before the
         # reduced solver.
@@ -780,18 +781,19 @@ def _start_near_minimum_time(model, h0, options):
     """
     Return the fixed-time start: ``h0`` (s), or the minimum-time intervals stretched to T.
 
-    Below the time-scaling T of the proportional shape (a moving start, T near its minimum)
-    that shape breaks the limits and the dense SQP often fails from it; the dense SQP's
+    ``h0`` is the proportional shape at T. Below the shape's time-scaling T (a moving start,
+    T near its minimum) it breaks the limits and the dense SQP often fails from it; the dense SQP's
     minimum time, a few milliseconds, then starts it instead when it is no longer than T
     (:func:`.solvers.policy.minimum_time_first`). On the recorded node requests at 1.02 x
-    their minimum T: the dense SQP solves 185 of 200 from it, 118 from the shape.
+    their minimum T: the dense SQP solves 187 of 200 from it, 118 from the shape.
     """
     problem = model.problem
     duration = h0.sum()
-    if 'dense_sqp' not in solvers(problem, options) or options.should_stop or not (
-            minimum_time_first(problem, scaled_feasible_time(problem, h0 / duration))):
+    if 'dense_sqp' not in solvers(problem, options) or options.should_stop:
         return h0
     starts = _minimum_time_starts(model, lambda: None)
+    if not minimum_time_first(problem, starts['scaled']().sum()):
+        return h0
     found = _minimum_time_dense(model, starts[MIN_TIME_DENSE_STARTS[0]](), options)
     if found is None or found[0].sum() > duration:
         return h0
@@ -819,8 +821,7 @@ def _minimum_time_dense(model, start, options):
                 f'{result.message}, then onto its active limit rows (KKT residual '
                 f'{residual:.1e})'))
     if not result.converged or not _exactly_feasible(model.spline(result.intervals), problem):
-        logger.info('dense SQP minimum time ended with %s; solving in full space',
-                    result.message)
+        logger.info('dense SQP minimum time ended with %s', result.message)
         return None
     return result.intervals, _as_sqp_result(result)
 

@@ -239,11 +239,14 @@ def _stretched(problem, settings, options, result):
                    min_feasible_time=anchoring.duration)
 
 
-def _solve(problem, settings, options, times):
+def _solve(problem, settings, options, times, start=None):
+    """Plan whole or in parts; ``start``: intervals (s) that start a whole, unanchored plan."""
     gaps = problem.waypoints.shape[0] - 1
     if settings.part_size and gaps > settings.part_size and problem.mode is Mode.FIXED_TIME:
         return plan_in_parts(problem, settings.part_size, times, options)
-    return plan(problem, options=options)
+    if problem.anchoring is not None:
+        start = None
+    return plan(problem, initial_intervals=start, options=options)
 
 
 def _plan_or_extend(problem, settings, options, times):
@@ -263,7 +266,11 @@ def _plan_or_extend(problem, settings, options, times):
         fastest = _fastest(free, options)
         if fastest.feasible and fastest.execution_time > problem.execution_time:
             return _extended(free, settings, options, fastest)
-    result = _solve(problem, settings, replace(options, diagnose_infeasible=False), times)
+    # The minimum-time intervals start the solve where they are known: plan() would solve
+    # the minimum time again for its start below the shape's T.
+    result = _solve(problem, settings, replace(options, diagnose_infeasible=False), times,
+                    None if fastest is None or not fastest.feasible
+                    else fastest.spline.intervals)
     if result.status is not PlanStatus.INFEASIBLE:
         return result
     if fastest is None:

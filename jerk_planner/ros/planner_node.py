@@ -122,6 +122,11 @@ DISCOVERED_WAIT = 0.5
 ARRAY_KEYS = ('base_anchors', 'platform_anchors', 'home_position')
 
 
+def _lead_after(settings, solve_time):
+    """Return the lead (s) that leaves half of ``replan_lead_time`` after a solve this long."""
+    return settings.replan_lead_time + 2 * solve_time
+
+
 @dataclass(frozen=True)
 class _StreamWindow:
     """Arrival times (ns) of the strokes of a stream request."""
@@ -592,7 +597,7 @@ class PlannerNode(Node):
         lead = settings.replan_lead_time
         previous = self._solve_times.get(request.waypoints.shape[0])
         if previous is not None and previous > settings.replan_lead_time / 2:
-            lead = settings.replan_lead_time + 2 * previous
+            lead = _lead_after(settings, previous)
         for _ in range(MAX_PLANNING_ATTEMPTS):
             started = time.monotonic()
             stamp, start = self._takeover(settings, lead)
@@ -623,7 +628,7 @@ class PlannerNode(Node):
             if start is None:
                 stamp = now + int(settings.replan_lead_time * NANOSECONDS)
                 return result, stamp, self._messages(result, stamp, settings)
-            lead = settings.replan_lead_time + 2 * (time.monotonic() - started)
+            lead = _lead_after(settings, time.monotonic() - started)
         raise ProblemError(f'planning took longer than its lead time in '
                            f'{MAX_PLANNING_ATTEMPTS} attempts (last lead {lead:.3f} s)')
 

@@ -183,10 +183,10 @@ def solve_dense(problem: Problem, start: KnotSpline, margin: float,
     ``jerk_weight`` 0 gives the minimum time. A minimum time whose step vanished
     (:data:`STALLED`) at a point that meets every row counts as converged: at a vertex
     with nearly parallel active rows (two legs with the same jerk bound) the multipliers
-    are ill-determined and the dual tolerance is out of reach, while the point is the
-    vertex (on the node's recorded requests, the multi-start reference's T in every such
-    case that met the rows). For a fixed T only casadi's success counts, as the step also
-    vanishes short of the optimum there.
+    are ill-determined and the dual tolerance is out of reach, while the point is a
+    vertex (on the node's recorded requests, 9 of the 10 such cases that met the rows at the
+    multi-start reference's T, the tenth a local minimum 1.27 x longer). For a fixed T only
+    casadi's success counts, as the step also vanishes short of the optimum there.
 
     Parameters
     ----------

@@ -51,27 +51,25 @@ def onto_active_rows(model: IntervalModel, intervals, margin: float) -> np.ndarr
     """
     problem = model.problem
     h = np.maximum(np.asarray(intervals, dtype=float), problem.min_interval)
-
-    def worst(h):
-        return np.abs(limit_ratios(model.spline(h), problem.limits)).max()
+    ratios = limit_ratios(model.spline(h), problem.limits)
     for _ in range(STEPS):
-        spline, sensitivity = model.sensitivity(h)
-        ratios = limit_ratios(spline, problem.limits)
         current = np.abs(ratios).max()
         if current <= 1.0:
             break
+        spline, sensitivity = model.sensitivity(h)
         active = np.abs(ratios) > 1 - ACTIVE_BAND
         jacobian = limit_ratio_jacobian(spline, sensitivity, problem.limits)[active]
         target = np.sign(ratios[active]) * (1 - margin) - ratios[active]
         step = np.linalg.lstsq(jacobian, target, rcond=1e-10)[0]
         for _ in range(HALVINGS + 1):
             trial = np.maximum(h + step, problem.min_interval)
-            if worst(trial) < current:
+            trial_ratios = limit_ratios(model.spline(trial), problem.limits)
+            if np.abs(trial_ratios).max() < current:
                 break
             step = step / 2
         else:
             break
-        h = trial
+        h, ratios = trial, trial_ratios
     return h
 
 
