@@ -16,11 +16,13 @@
 import dataclasses
 
 from hypothesis import given, settings, strategies as st
-from jerk_planner.core import paper_cases
+from jerk_planner.core import paper_cases, planner
 from jerk_planner.core.constraints import exact_peaks
-from jerk_planner.core.planner import (evaluate, minimum_feasible_time, plan, PlanStatus,
+from jerk_planner.core.planner import (evaluate, minimum_feasible_time, NEGLIGIBLE_JERK,
+                                       nominal_intervals, plan, PlanStatus,
                                        proportional_intervals)
-from jerk_planner.core.problem import Mode
+from jerk_planner.core.problem import Boundary, Limits, Mode, Problem
+from jerk_planner.core.solvers.sqp import SolverOptions
 import numpy as np
 import pytest
 from support import assert_within_limits_on_samples, random_problem
@@ -290,3 +292,39 @@ def test_a_free_execution_time_ends_on_the_servo_grid(mode, at_rest):
         np.testing.assert_allclose(np.diff(result.samples.times), problem.servo_period,
                                    rtol=1e-9)
         assert_within_limits_on_samples(result)
+
+
+def _line_problem(bend):
+    """Via points of 3 joints on a line at 1 m/s, the third one ``bend`` m off it, T = 0.1 s."""
+    times = np.array([0.0, 0.02, 0.04, 0.07, 0.1])
+    direction = np.array([1.0, -0.5, 0.25])
+    waypoints = times[:, None] * direction
+    waypoints[2] += bend
+    limits = Limits(np.full(3, 2.0), np.full(3, 20.0), np.full(3, 400.0))
+    moving = direction.copy()
+    zeros = np.zeros(3)
+    return Problem(waypoints, limits, execution_time=0.1,
+                   boundary=Boundary(moving, zeros, moving, zeros)), nominal_intervals(times)
+
+
+@pytest.mark.parametrize('formulation', ['auto', 'full_space'])
+def test_a_start_of_negligible_jerk_is_the_plan_and_within_that_of_the_optimum(
+        formulation, monkeypatch):
+    options = SolverOptions(formulation=formulation)
+    problem, start = _line_problem(0.0)
+    on_line = plan(problem, initial_intervals=start, options=options)
+    assert (on_line.solver, on_line.converged, on_line.iterations) == (
+        'negligible_jerk', True, 0)
+    assert on_line.objective < 1e-20 and 'negligible' in on_line.message
+    np.testing.assert_allclose(on_line.intervals, start)
+    tolerance = NEGLIGIBLE_JERK * np.sum(problem.limits.jerk**2) * problem.execution_time
+    bent, start = _line_problem(5e-8)
+    kept = plan(bent, initial_intervals=start, options=options)
+    assert kept.solver == 'negligible_jerk' and 0.1 * tolerance < kept.objective <= tolerance
+    monkeypatch.setattr(planner, 'NEGLIGIBLE_JERK', 0.0)
+    optimum = plan(bent, initial_intervals=start, options=options)
+    assert optimum.converged and optimum.solver != 'negligible_jerk'
+    assert 0 <= kept.objective - optimum.objective <= tolerance
+    monkeypatch.undo()
+    solved = plan(_line_problem(2e-7)[0], initial_intervals=start, options=options)
+    assert solved.converged and solved.solver != 'negligible_jerk' and solved.iterations > 0

@@ -66,3 +66,25 @@ def test_parts_of_a_long_path_are_solved_in_full_space():
     problem = smooth_problem(13, 1.2)
     result = plan_in_parts(problem, 4)
     assert result.feasible and set(result.solver.split('+')) == {'full_space'}
+
+
+def test_parts_between_smooth_via_points_start_at_their_nominal_times(monkeypatch):
+    """A 100-pose roll at the 20 ms cycle: parts start at their optimum, to a negligible jerk."""
+    from jerk_planner.config_files import config_path
+    from jerk_planner.core import planner
+    from jerk_planner.core.node_requests import roll_poses
+    from jerk_planner.core.planner_settings import PlannerSettings
+    from jerk_planner.core.poses import ros_parameters
+    from jerk_planner.core.problem_file import read_yaml
+    from jerk_planner.core.request import plan_request
+    settings = PlannerSettings.from_parameters(ros_parameters(read_yaml(
+        config_path('stewart_platform.yaml'))))
+    waypoints = roll_poses(settings.platform, 0.0, 2.0, 101)[1:]
+    result = plan_request(settings, waypoints, cycle=settings.instruction_cycle)
+    assert result.feasible and result.converged
+    assert 'negligible_jerk' in result.solver.split('+'), result.solver
+    tolerance = planner.NEGLIGIBLE_JERK * np.sum(settings.limits.jerk**2) * result.execution_time
+    monkeypatch.setattr(planner, 'NEGLIGIBLE_JERK', 0.0)
+    solved = plan_request(settings, waypoints, cycle=settings.instruction_cycle)
+    assert 'negligible_jerk' not in solved.solver.split('+')
+    assert abs(result.objective - solved.objective) <= tolerance

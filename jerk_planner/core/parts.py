@@ -32,11 +32,20 @@ points at their nominal times (with the path's own end velocities), capped at 99
 limit. That is an estimate, so the result is a feasible but not the jointly optimal plan;
 its objective gap to the whole-path optimum is measured in the tests.
 
+Each part starts at its via points' nominal times (the virtual knots halving its first and
+last gaps). The junction states come from the clamped spline through those times, so the
+start is that spline's own piece of the part, and between smooth via points already the
+part's optimum to a negligible jerk integral (:data:`.planner.NEGLIGIBLE_JERK`), and no
+solve runs: on 10 of the planner node's 100-pose roll requests, 213 of 250 parts at the
+20 ms cycle (where the proportional shape of paper Eq. 20 starts 1e5-1e6 x above the
+optimum) and 204 of 254 at T = 4 s, each of which IPOPT took 10-30 ms to lower by
+round-off.
+
 Parts go to IPOPT in full space, not to the dense SQP that plans other problems of their
-size: in the planner node's 100-pose requests it solved 9 of 226 parts (a part's
-proportional start is up to 4e5 times its optimum, and the SQP then crawls along a flat
-valley of the jerk integral), and its failures doubled the request's latency (p50 220
-against 780 ms).
+size: on the planner node's 100-pose requests at the 20 ms cycle (10 in process) the dense
+SQP first made a request 3.5x slower (p50 657 against 186 ms); where it is not at the
+optimum already, the start lies in a flat valley of the jerk integral along which the SQP
+crawls.
 """
 
 import dataclasses
@@ -47,7 +56,7 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 
 from .constraints import exact_peaks
-from .planner import Plan, plan, PlanStatus, proportional_intervals
+from .planner import nominal_intervals, Plan, plan, PlanStatus, proportional_intervals
 from .problem import Boundary, Mode, Problem, ProblemError
 from .sampling import sample, sampled_peaks, within_limits
 from .solvers.policy import for_parts
@@ -139,7 +148,8 @@ def plan_in_parts(problem: Problem, part_size: int, times=None,
                                    boundary=boundary,
                                    execution_time=float(times[last] - times[first]),
                                    anchoring=part_anchoring)
-        return plan(part, options=part_options)
+        return plan(part, initial_intervals=nominal_intervals(times[first:last + 1]),
+                    options=part_options)
 
     parts = []
     starts = []

@@ -78,6 +78,13 @@ ACTIVE_THRESHOLD = 0.5
 MIN_TIME_RESTARTS = 4
 #: Servo periods beyond the first multiple tried for a free T to end on the servo grid.
 GRID_STEPS = 3
+#: A fixed-time start that meets every limit and whose jerk integral is at most this share
+#: of the integral with every joint at its jerk limit for all of T (sum_j J_j^2 T) is the
+#: plan: the optimum (>= 0) is within that of it, an RMS jerk of 1e-4 of the limit. A long
+#: path's parts between smooth via points start there (:mod:`.parts`); on the planner
+#: node's 100-pose requests, 10 in process, p50 186 rather than 313 ms at the 20 ms cycle
+#: and 72 rather than 826 ms at T = 4 s, the same jerk integral to 4 digits.
+NEGLIGIBLE_JERK = 1e-8
 
 
 class PlanStatus(str, enum.Enum):
@@ -122,7 +129,8 @@ class Plan:
     solver : str
         What produced the intervals: ``'dense_sqp'``, ``'full_space'`` or ``'reduced'``
         (see :class:`.sqp.SolverOptions`), ``'start'`` when every solver's answer was
-        unusable and the start intervals are returned, ``'evaluated'`` for
+        unusable and the start intervals are returned, ``'negligible_jerk'`` when the start
+        was the plan (:data:`NEGLIGIBLE_JERK`, converged), ``'evaluated'`` for
         :func:`evaluate`; several joined by ``+`` for a plan in parts.
     converged : bool
         Whether that solver reported convergence. A feasible plan that did not converge
@@ -337,6 +345,13 @@ def _exactly_feasible(spline: KnotSpline, problem: Problem) -> bool:
         problem, spline.intervals)
 
 
+def _negligible_jerk(spline: KnotSpline, problem: Problem) -> bool:
+    """Whether an unanchored start is the plan (:data:`NEGLIGIBLE_JERK`)."""
+    scale = NEGLIGIBLE_JERK * np.sum(problem.limits.jerk**2) * spline.duration
+    return (not _is_anchored(problem) and jerk_integral(spline) <= scale
+            and _exactly_feasible(spline, problem))
+
+
 def _is_anchored(problem):
     return problem.anchoring is not None and not problem.anchoring.is_free
 
@@ -376,12 +391,17 @@ def _stacked(*pairs):
 
 
 def anchored_intervals(problem: Problem) -> np.ndarray:
+    """Intervals that put every real knot at its anchoring's nominal time (issue #8)."""
+    return nominal_intervals(problem.anchoring.nominal_times)
+
+
+def nominal_intervals(times) -> np.ndarray:
     """
-    Intervals that put every real knot at its nominal time (issue #8).
+    Intervals (s) that put every real knot at its time in ``times`` (s, one per via point).
 
     The virtual knots split the first and last gaps in halves (thirds for a single gap).
     """
-    gaps = np.diff(problem.anchoring.nominal_times)
+    gaps = np.diff(times)
     if gaps.size == 1:
         return np.full(3, gaps[0] / 3)
     return np.concatenate([[gaps[0] / 2] * 2, gaps[1:-1], [gaps[-1] / 2] * 2])
@@ -1124,6 +1144,13 @@ def _plan(problem: Problem, initial_intervals, options: SolverOptions) -> Plan:
             h0 = h0 * duration / h0.sum()
         h0 = np.maximum(h0, problem.min_interval)
         h0 *= duration / h0.sum()
+        start = model.spline(h0)
+        if _negligible_jerk(start, problem):
+            return _finish(problem, start, PlanStatus.OK, 0, started,
+                           f'fixed_time T={duration:g} s at the start intervals, whose jerk '
+                           f'integral {jerk_integral(start):.3g} is negligible, '
+                           f'{_describe_peaks(exact_peaks(start, problem.limits))}',
+                           solver='negligible_jerk', converged=True)
         result = _solve_fixed_time(model, duration, h0, options)
         h = result.x * duration
         usable = _usable(problem, h) and abs(h.sum() - duration) <= 1e-6 * duration
