@@ -242,8 +242,8 @@ def test_a_long_path_is_solved_to_its_optimum_not_to_ipopts_acceptable_level():
     assert again.objective >= first.objective * (1 - 1e-6)
 
 
-def test_a_part_ipopt_finds_locally_infeasible_is_checked_by_slsqp():
-    """In parts of 4 gaps, IPOPT gave up on parts that SLSQP solves, and merged them."""
+def test_parts_from_their_nominal_times_are_no_worse_than_slsqps_on_the_paper_roll():
+    """The default's parts (IPOPT, its infeasibility verdicts trusted) against SLSQP's."""
     params = config_path('stewart_platform.yaml')
     settings = PlannerSettings.from_parameters(ros_parameters(read_yaml(params)))
     geometry = load_platform(params)

@@ -45,7 +45,7 @@ def test_the_table_by_problem_class():
                              (SMALL, SolverOptions(formulation='reduced'))):
         assert solvers(problem, options) == ('reduced',)
     assert for_parts(auto).formulation == 'full_space'
-    assert not for_parts(auto).diagnose_infeasible
+    assert not for_parts(auto).diagnose_infeasible and not for_parts(auto).check_infeasible
 
 
 @pytest.mark.parametrize('problem, options, expected', [
@@ -66,6 +66,24 @@ def test_parts_of_a_long_path_are_solved_in_full_space():
     problem = smooth_problem(13, 1.2)
     result = plan_in_parts(problem, 4)
     assert result.feasible and set(result.solver.split('+')) == {'full_space'}
+
+
+def test_a_part_ipopt_finds_infeasible_is_not_checked_by_slsqp(monkeypatch):
+    from jerk_planner.core import planner
+    checks = []
+    solve = planner._solve_jerk_at_time
+
+    def counted(*args, **kwargs):
+        checks.append(args)
+        return solve(*args, **kwargs)
+
+    monkeypatch.setattr(planner, '_solve_jerk_at_time', counted)
+    too_short = smooth_problem(5, 0.5)
+    part = plan(too_short, options=for_parts(SolverOptions()))
+    assert not part.feasible and not checks
+    whole = plan(too_short, options=SolverOptions(formulation='full_space',
+                                                  diagnose_infeasible=False))
+    assert not whole.feasible and checks
 
 
 def test_parts_between_smooth_via_points_start_at_their_nominal_times(monkeypatch):

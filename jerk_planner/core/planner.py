@@ -65,9 +65,10 @@ STATIONARITY_TOLERANCE = 1e-2
 #: rows never shows as a sample beyond the limit; verification is strict.
 SOLVER_MARGIN = 1e-7
 #: Up to this many intervals, IPOPT's verdict that a fixed T is locally infeasible is
-#: checked by the reduced SLSQP, cheap there. The verdict is local: planning the paper's
-#: roll in parts of 4 gaps, IPOPT gave up on 8 of 52 parts that SLSQP then solved (and the
-#: merged parts that followed doubled the jerk integral, 2324 against 1327 m^2/s^5).
+#: checked by the reduced SLSQP (``SolverOptions.check_infeasible``). The verdict is local:
+#: planning the paper's roll in parts of 4 gaps from the proportional shape (paper Eq. 20),
+#: IPOPT gave up on 8 of 52 parts that SLSQP then solved (and the merged parts that followed
+#: doubled the jerk integral, 2324 against 1327 m^2/s^5).
 INFEASIBILITY_CHECK_MAX_INTERVALS = 40
 #: A limit row joins SLSQP's subproblem once its signed ratio reaches this share of its bound.
 ACTIVE_THRESHOLD = 0.5
@@ -495,7 +496,8 @@ def _solve_in_casadi(model, h0, options, jerk_weight=1.0, time_weight=0.0):
 
     Returns the result, or None when the reduced SLSQP should run instead: IPOPT ended
     neither converged nor out of time, nor locally infeasible at a fixed T beyond
-    :data:`INFEASIBILITY_CHECK_MAX_INTERVALS` intervals.
+    :data:`INFEASIBILITY_CHECK_MAX_INTERVALS` intervals or not to be checked
+    (``options.check_infeasible``).
     """
     problem = model.problem
     if time_weight == 0 and 'dense_sqp' in solvers(problem, options) and (
@@ -524,7 +526,8 @@ def _solve_in_casadi(model, h0, options, jerk_weight=1.0, time_weight=0.0):
             result = again
     if result.converged or result.message == full_space.STOPPED or options.should_stop or (
             result.message == full_space.INFEASIBLE and time_weight == 0
-            and problem.interval_count > INFEASIBILITY_CHECK_MAX_INTERVALS):
+            and (problem.interval_count > INFEASIBILITY_CHECK_MAX_INTERVALS
+                 or not options.check_infeasible)):
         return result
     logger.info('full-space solve ended with %s; solving reduced', result.message)
     return None

@@ -22,7 +22,8 @@ problem                                           solvers, in the order they are
 ================================================  =============================================
 fixed_time, up to :data:`DENSE_MAX_INTERVALS`      dense_sqp, full_space, reduced, start
 fixed_time, more intervals                        full_space, reduced, start
-fixed_time, a part of a long path (paper Eq. 11)  full_space, reduced, start (:func:`for_parts`)
+fixed_time, a part of a long path (paper Eq. 11)  full_space, reduced unless IPOPT found the
+                                                  part infeasible, start (:func:`for_parts`)
 min_time, up to :data:`DENSE_MAX_INTERVALS`        dense_sqp from :data:`MIN_TIME_DENSE_STARTS`,
                                                   then as below
 min_time                                          full_space from each of
@@ -106,10 +107,15 @@ def for_parts(options: SolverOptions) -> SolverOptions:
     """
     Return the options of one part of a long path.
 
-    IPOPT in full space where ``'auto'`` would pick the dense SQP, and no infeasibility
-    diagnosis: a part that fails is merged with the next one instead.
+    IPOPT in full space where ``'auto'`` would pick the dense SQP, no infeasibility
+    diagnosis, and IPOPT's verdict of a locally infeasible part trusted: a part that fails
+    is merged with the next one instead. On the paper's roll in parts of 4 (46 parts, from
+    their nominal times) SLSQP's check changed no part; on the planner node's 100-pose
+    requests at the 20 ms cycle (20 in process), where the first part from a reversing
+    start often is infeasible, it had cost 100-200 ms there: p50 125 rather than 193 ms,
+    p90 177 rather than 414, the same jerk integrals.
     """
-    options = replace(options, diagnose_infeasible=False)
+    options = replace(options, diagnose_infeasible=False, check_infeasible=False)
     if options.formulation == 'auto' and full_space.available():
         options = replace(options, formulation='full_space')
     return options
