@@ -57,10 +57,11 @@ logger = logging.getLogger(__name__)
 
 #: A minimum time the dense SQP did not converge to is kept, moved onto its active limit
 #: rows, when its KKT residual (relative to |grad T|) is at most this. On 200 4-pose node
-#: requests taking over 30 ms into the previous plan (the latency bench's kind), 101 of the
-#: SQP's 179 unconverged minimum times were kept, each within 0.08 % of IPOPT's T, in about
-#: 8 ms where IPOPT takes about 60; with 1e-3, 67; on the recorded requests 4 of 14.
-STATIONARITY_TOLERANCE = 1e-2
+#: requests taking over 30 ms into the previous plan (the latency bench's kind), 122 of the
+#: SQP's 178 unconverged minimum times were kept, in about 8 ms where IPOPT takes about 60,
+#: every one within 0.1 % of IPOPT's T; with 1e-2, one more, 0.38 % above it (residual
+#: 9.2e-3). On the recorded requests the same 190 are answered by the dense SQP either way.
+STATIONARITY_TOLERANCE = 5e-3
 #: The solver aims this fraction inside every limit, so that SLSQP's round-off on active
 #: rows never shows as a sample beyond the limit; verification is strict.
 SOLVER_MARGIN = 1e-7

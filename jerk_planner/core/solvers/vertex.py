@@ -34,6 +34,12 @@ from ..constraints import limit_ratio_jacobian, limit_ratios
 
 #: Rows within this much of their limit (ratio) are moved onto it.
 ACTIVE_BAND = 1e-3
+#: Singular values of the active rows' Jacobian below this share of the largest are
+#: dropped from a step: the flat directions (two virtual intervals trading time), along
+#: which a least-norm step with every direction kept ran to seconds. On 200 4-pose node
+#: requests taking over 30 ms into the previous plan, 144 minimum times answered by the
+#: dense SQP and this repair rather than 123 (1e-10), none further than 0.1 % above IPOPT's.
+SINGULAR_CUTOFF = 1e-4
 #: Gauss-Newton steps at most, and the halvings of each.
 STEPS = 4
 HALVINGS = 5
@@ -45,8 +51,9 @@ def onto_active_rows(model: IntervalModel, intervals, margin: float) -> np.ndarr
     """
     Return ``intervals`` (s) moved onto their near-active limit rows, aimed at 1 - margin.
 
-    Each step is the least-norm solution of the linearised rows, so that it does not move
-    along the directions in which T is flat, halved until the worst ratio decreases (at most
+    Each step is the least-norm solution of the linearised rows, truncated at
+    :data:`SINGULAR_CUTOFF`, so that it does not move along the directions in which T is
+    flat, halved until the worst ratio decreases (at most
     :data:`HALVINGS` times); stops once every limit holds or no step helps.
     """
     problem = model.problem
@@ -60,7 +67,7 @@ def onto_active_rows(model: IntervalModel, intervals, margin: float) -> np.ndarr
         active = np.abs(ratios) > 1 - ACTIVE_BAND
         jacobian = limit_ratio_jacobian(spline, sensitivity, problem.limits)[active]
         target = np.sign(ratios[active]) * (1 - margin) - ratios[active]
-        step = np.linalg.lstsq(jacobian, target, rcond=1e-10)[0]
+        step = np.linalg.lstsq(jacobian, target, rcond=SINGULAR_CUTOFF)[0]
         for _ in range(HALVINGS + 1):
             trial = np.maximum(h + step, problem.min_interval)
             trial_ratios = limit_ratios(model.spline(trial), problem.limits)
