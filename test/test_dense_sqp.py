@@ -19,7 +19,8 @@ from jerk_planner.config_files import config_path
 from jerk_planner.core.constraints import exact_peaks
 from jerk_planner.core.planner import (minimum_time_intervals, plan, PlanStatus,
                                        prepare_solvers, proportional_intervals,
-                                       scaled_feasible_time, SOLVER_MARGIN)
+                                       scaled_feasible_time, SOLVER_MARGIN,
+                                       STATIONARITY_TOLERANCE)
 from jerk_planner.core.problem import Boundary
 from jerk_planner.core.problem_file import load_problem
 from jerk_planner.core.solvers import dense_sqp, full_space, vertex
@@ -146,7 +147,7 @@ def test_an_unconverged_minimum_time_is_moved_onto_its_active_rows_at_ipopts_t()
     assert not exact_peaks(model.spline(result.intervals), problem.limits).ratios.max() <= 1
     moved = vertex.onto_active_rows(model, result.intervals, SOLVER_MARGIN)
     assert exact_peaks(model.spline(moved), problem.limits).ratios.max() <= 1.0
-    assert vertex.stationarity(model, moved) < 1e-2
+    assert vertex.stationarity(model, moved) < STATIONARITY_TOLERANCE
     ipopt = minimum_time_intervals(problem, FULL_SPACE)
     assert vertex.stationarity(model, ipopt) < 1e-4
     assert moved.sum() == pytest.approx(ipopt.sum(), rel=1e-3)
@@ -155,3 +156,4 @@ def test_an_unconverged_minimum_time_is_moved_onto_its_active_rows_at_ipopts_t()
     planned = plan(problem)
     assert planned.solver == 'dense_sqp' and planned.converged
     assert planned.execution_time <= ipopt.sum() + problem.servo_period * (1 + 1e-9)
+    assert 'then onto its active limit rows (KKT residual' in planned.message

@@ -62,6 +62,9 @@ logger = logging.getLogger(__name__)
 #: every one within 0.1 % of IPOPT's T; with 1e-2, one more, 0.38 % above it (residual
 #: 9.2e-3). On the recorded requests the same 190 are answered by the dense SQP either way.
 STATIONARITY_TOLERANCE = 5e-3
+#: How a kept minimum time's solver message says it was moved onto its active rows; a
+#: min_time plan's message repeats that message then.
+REPAIRED = 'then onto its active limit rows'
 #: The solver aims this fraction inside every limit, so that SLSQP's round-off on active
 #: rows never shows as a sample beyond the limit; verification is strict.
 SOLVER_MARGIN = 1e-7
@@ -842,7 +845,7 @@ def _minimum_time_dense(model, start, options):
         residual = vertex.stationarity(model, intervals)
         if residual <= STATIONARITY_TOLERANCE:
             result = replace(result, intervals=intervals, converged=True, message=(
-                f'{result.message}, then onto its active limit rows (KKT residual '
+                f'{result.message}, {REPAIRED} (KKT residual '
                 f'{residual:.1e})'))
     if not result.converged or not _exactly_feasible(model.spline(result.intervals), problem):
         logger.info('dense SQP minimum time ended with %s', result.message)
@@ -1181,9 +1184,10 @@ def _plan(problem: Problem, initial_intervals, options: SolverOptions) -> Plan:
             return _no_feasible_time(model, started)
         h = _on_servo_grid(model, h, options)
         spline = model.spline(h)
+        how = f' ({result.message})' if REPAIRED in result.message else ''
         return _finish(problem, spline, PlanStatus.OK, result.iterations, started,
                        f'min_time T={h.sum():.6g} s, '
-                       f'{_describe_peaks(exact_peaks(spline, problem.limits))}',
+                       f'{_describe_peaks(exact_peaks(spline, problem.limits))}{how}',
                        min_feasible_time=float(h.sum()), **_provenance(result))
     h, result = _solve_time_jerk(model, options)
     if h is None:
