@@ -118,21 +118,24 @@ def test_prepared_solvers_are_the_ones_a_plan_then_uses():
     assert used.currsize == 1 and used.hits == built.hits + 1
 
 
-def test_a_minimum_time_whose_step_vanished_at_a_vertex_is_converged():
+def test_a_minimum_time_whose_step_vanished_at_a_vertex_is_kept_for_its_stationarity():
     """Recorded node request 10: the SQP stalls on its nearly parallel jerk rows, at its T."""
     problem = load_problem(Path(__file__).parent / 'data' / 'node_requests' /
                            'request_010.yaml')
+    model = IntervalModel(problem)
     shape = proportional_intervals(problem)
     start = shape * scaled_feasible_time(problem, shape) / 2
-    result = dense_sqp.solve_dense(problem, solve_spline(problem.waypoints, start,
-                                                         problem.boundary),
-                                   SOLVER_MARGIN, jerk_weight=0.0, time_weight=1.0)
-    assert result.message == dense_sqp.STALLED and result.converged
-    ratios = exact_peaks(solve_spline(problem.waypoints, result.intervals, problem.boundary),
-                         problem.limits).ratios.max()
+    result = dense_sqp.solve_dense(problem, model.spline(start), SOLVER_MARGIN,
+                                   jerk_weight=0.0, time_weight=1.0)
+    assert result.message == dense_sqp.STALLED and not result.converged
+    ratios = exact_peaks(model.spline(result.intervals), problem.limits).ratios.max()
     assert 1 - 1e-6 < ratios <= 1.0
+    assert vertex.stationarity(model, result.intervals) <= STATIONARITY_TOLERANCE
     ipopt = plan(problem, options=FULL_SPACE)
     assert result.intervals.sum() == pytest.approx(ipopt.execution_time, abs=problem.servo_period)
+    planned = plan(problem)
+    assert planned.solver == 'dense_sqp' and planned.converged
+    assert planned.execution_time <= ipopt.execution_time + problem.servo_period * (1 + 1e-9)
 
 
 def test_an_unconverged_minimum_time_is_moved_onto_its_active_rows_at_ipopts_t():
@@ -156,4 +159,4 @@ def test_an_unconverged_minimum_time_is_moved_onto_its_active_rows_at_ipopts_t()
     planned = plan(problem)
     assert planned.solver == 'dense_sqp' and planned.converged
     assert planned.execution_time <= ipopt.sum() + problem.servo_period * (1 + 1e-9)
-    assert 'then onto its active limit rows (KKT residual' in planned.message
+    assert 'kept on its active limit rows (KKT residual' in planned.message

@@ -55,16 +55,17 @@ from .spline import KnotSpline
 
 logger = logging.getLogger(__name__)
 
-#: A minimum time the dense SQP did not converge to is kept, moved onto its active limit
-#: rows, when its KKT residual (relative to |grad T|) is at most this. On 200 4-pose node
+#: A minimum time the dense SQP did not converge to (its iteration cap, or its step vanished
+#: at a vertex) is kept, moved onto its active limit rows where it is beyond them, when its
+#: KKT residual (relative to |grad T|) is at most this. On 200 4-pose node
 #: requests taking over 30 ms into the previous plan (the latency bench's kind), 122 of the
 #: SQP's 178 unconverged minimum times were kept, in about 8 ms where IPOPT takes about 60,
 #: every one within 0.1 % of IPOPT's T; with 1e-2, one more, 0.38 % above it (residual
 #: 9.2e-3). On the recorded requests the same 190 are answered by the dense SQP either way.
 STATIONARITY_TOLERANCE = 5e-3
-#: How a kept minimum time's solver message says it was moved onto its active rows; a
-#: min_time plan's message repeats that message then.
-REPAIRED = 'then onto its active limit rows'
+#: How a kept minimum time's solver message says so; a min_time plan's message repeats
+#: that message then.
+REPAIRED = 'kept on its active limit rows'
 #: The solver aims this fraction inside every limit, so that SLSQP's round-off on active
 #: rows never shows as a sample beyond the limit; verification is strict.
 SOLVER_MARGIN = 1e-7
@@ -832,8 +833,8 @@ def _minimum_time_dense(model, start, options):
     Return the dense SQP's minimum-time intervals and result from ``start``, or None.
 
     Where the SQP ends unconverged, its last iterate is moved onto its active limit rows
-    and kept if it is then within :data:`STATIONARITY_TOLERANCE` of a KKT point
-    (:mod:`.solvers.vertex`); its result says so.
+    (where it is beyond them) and kept if it is then within :data:`STATIONARITY_TOLERANCE`
+    of a KKT point (:mod:`.solvers.vertex`); its result says so.
     """
     problem = model.problem
     result = dense_sqp.solve_dense(
@@ -845,8 +846,7 @@ def _minimum_time_dense(model, start, options):
         residual = vertex.stationarity(model, intervals)
         if residual <= STATIONARITY_TOLERANCE:
             result = replace(result, intervals=intervals, converged=True, message=(
-                f'{result.message}, {REPAIRED} (KKT residual '
-                f'{residual:.1e})'))
+                f'{result.message}, {REPAIRED} (KKT residual {residual:.1e})'))
     if not result.converged or not _exactly_feasible(model.spline(result.intervals), problem):
         logger.info('dense SQP minimum time ended with %s', result.message)
         return None

@@ -180,13 +180,11 @@ def solve_dense(problem: Problem, start: KnotSpline, margin: float,
     Minimise k_J * jerk integral + k_T * T subject to the limits (paper Eq. 13-19) by SQP.
 
     With ``time_weight`` 0 T is the start's duration; otherwise T is free, and
-    ``jerk_weight`` 0 gives the minimum time. A minimum time whose step vanished
-    (:data:`STALLED`) at a point that meets every row counts as converged: at a vertex
-    with nearly parallel active rows (two legs with the same jerk bound) the multipliers
-    are ill-determined and the dual tolerance is out of reach, while the point is a
-    vertex (on the node's recorded requests, 9 of the 10 such cases that met the rows at the
-    multi-start reference's T, the tenth a local minimum 1.27 x longer). For a fixed T only
-    casadi's success counts, as the step also vanishes short of the optimum there.
+    ``jerk_weight`` 0 gives the minimum time. Only casadi's success counts as converged:
+    the step also vanishes (:data:`STALLED`) at a vertex with nearly parallel active rows
+    (two legs with the same jerk bound: the multipliers are ill-determined and the dual
+    tolerance is out of reach) as well as short of the optimum, and there the planner
+    checks the point's stationarity (:func:`.vertex.stationarity`).
 
     Parameters
     ----------
@@ -226,7 +224,5 @@ def solve_dense(problem: Problem, start: KnotSpline, margin: float,
         # sqpmethod leaves its status unset when a QP fails (casadi 3.8).
         return NlpResult(intervals, False, -1, 'QP failed', SOLVER)
     status = str(stats['return_status'])
-    at_vertex = (time_weight != 0 and status == STALLED
-                 and np.abs(np.asarray(result['g'])[1:]).max() <= 1.0)
-    return NlpResult(intervals, bool(stats['success']) or at_vertex, int(stats['iter_count']),
-                     status, SOLVER)
+    return NlpResult(intervals, bool(stats['success']), int(stats['iter_count']), status,
+                     SOLVER)

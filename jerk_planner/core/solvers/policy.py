@@ -54,7 +54,7 @@ from ..problem import Problem
 
 #: The dense SQP's minimum-time starts: the proportional shape (paper Eq. 20) at half its
 #: time-scaling minimum T. On the 200 recorded node requests (test/data/node_requests) it
-#: answers 186 (8 iterations in half of them), 184 at the multi-start reference's T as
+#: answers 190 (8 iterations in half of them), 184 at the multi-start reference's T as
 #: IPOPT alone; the scaled shape itself answers 189 but 182 at the reference, and a second
 #: start after this one (the scaled shape, uniform, feasible or a quarter) answers 2-3 more
 #: and loses one at the reference, the rest being those IPOPT also needs most time for.
