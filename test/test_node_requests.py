@@ -105,6 +105,27 @@ def test_the_dense_sqp_minimum_time_is_ipopts_on_the_recorded_requests(recorded)
     assert dense >= 45
 
 
+@pytest.mark.parametrize('index', [61, 85, 170])
+def test_a_short_first_interval_reverses_at_once_where_the_shape_lets_the_start_play_out(
+        recorded, index):
+    """From the half shape the SQP reaches a minimum 1.8-2 x longer, in the slow basin."""
+    from jerk_planner.core import planner
+    from jerk_planner.core.solvers.sqp import IntervalModel
+    problem = recorded[index]
+    result = plan(problem)
+    assert result.solver == 'dense_sqp' and result.converged
+    intervals = result.spline.intervals
+    assert intervals[0] < 0.02 and (intervals[0] + intervals[1]) < 0.5 * intervals.sum()
+    model = IntervalModel(problem)
+    slow, _ = planner._minimum_time_dense(
+        model, planner._minimum_time_starts(model, lambda: None)['half'](), SolverOptions())
+    assert slow.sum() > 1.8 * result.execution_time
+    assert (slow[0] + slow[1]) > 0.5 * slow.sum()
+    # IPOPT from the plan's own intervals finds no shorter T: a local minimum.
+    polished, _ = planner._minimum_time_in_full_space(model, intervals, SolverOptions())
+    assert result.execution_time <= polished.sum() * (1 + 1e-3) + problem.servo_period
+
+
 @pytest.mark.parametrize('index', [1, 5, 7])
 def test_a_fixed_time_near_its_minimum_is_solved_by_the_dense_sqp(recorded, index):
     """The proportional shape breaks the limits there; the minimum-time intervals start it."""

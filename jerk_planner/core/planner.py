@@ -739,11 +739,9 @@ def _solve_min_time(model, options):
     if 'full_space' in formulations:
         starts = _minimum_time_starts(model, feasible)
         if 'dense_sqp' in formulations:
-            for name in MIN_TIME_DENSE_STARTS:
-                found = None if options.should_stop else _minimum_time_dense(
-                    model, starts[name](), options)
-                if found is not None:
-                    return found
+            found = _minimum_time_dense_starts(model, starts, options)
+            if found is not None:
+                return found
         cap = minimum_time_iterations(problem)
         # Each start under the policy's cap, then again under the options' own, before the
         # reduced solver.
@@ -802,7 +800,25 @@ def _minimum_time_starts(model, feasible):
     scaled = _scaled_shape(model)
     return {'scaled': lambda: scaled, 'feasible': feasible,
             'uniform': lambda: np.full(scaled.size, scaled.sum() / scaled.size),
-            'half': lambda: scaled / 2, 'quarter': lambda: scaled / 4}
+            'half': lambda: scaled / 2, 'quarter': lambda: scaled / 4,
+            'half_short_first': lambda: _short_first(scaled / 2, model.problem.min_interval)}
+
+
+def _short_first(intervals, min_interval):
+    """Return ``intervals`` (s) with the first, virtual, one at 3 % (min_interval at least)."""
+    short = np.array(intervals, dtype=float)
+    short[0] = max(short[0] * 0.03, min_interval)
+    return short
+
+
+def _minimum_time_dense_starts(model, starts, options):
+    """Return the dense SQP's minimum time from the first of its starts giving one, or None."""
+    for name in MIN_TIME_DENSE_STARTS:
+        found = None if options.should_stop else _minimum_time_dense(
+            model, starts[name](), options)
+        if found is not None:
+            return found
+    return None
 
 
 def _start_near_minimum_time(model, h0, options):
@@ -813,7 +829,7 @@ def _start_near_minimum_time(model, h0, options):
     T near its minimum) it breaks the limits and the dense SQP often fails from it; the dense SQP's
     minimum time, a few milliseconds, then starts it instead when it is no longer than T
     (:func:`.solvers.policy.minimum_time_first`). On the recorded node requests at 1.02 x
-    their minimum T: the dense SQP solves 187 of 200 from it, 118 from the shape.
+    their minimum T: the dense SQP solves 190 of 200 from it, 118 from the shape.
     """
     problem = model.problem
     duration = h0.sum()
@@ -822,7 +838,7 @@ def _start_near_minimum_time(model, h0, options):
     starts = _minimum_time_starts(model, lambda: None)
     if not minimum_time_first(problem, starts['scaled']().sum()):
         return h0
-    found = _minimum_time_dense(model, starts[MIN_TIME_DENSE_STARTS[0]](), options)
+    found = _minimum_time_dense_starts(model, starts, options)
     if found is None or found[0].sum() > duration:
         return h0
     return found[0] * (duration / found[0].sum())

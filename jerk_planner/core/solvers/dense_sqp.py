@@ -28,8 +28,8 @@ takes 13 iterations and 4.4 ms, most of it IPOPT's own overhead per iteration.
 
 The same solver minimises T (``time_weight``, the minimum time of paper Eq. 13 with T
 free): on the node's own requests (test/data/node_requests) its optimum is a vertex, as many
-active limit rows as intervals, and the SQP reaches it in about 8 iterations where IPOPT
-takes about 26.
+active limit rows as intervals, and the SQP reaches it in 8-14 iterations (median, by its
+start, :data:`.policy.MIN_TIME_DENSE_STARTS`) where IPOPT takes about 26.
 
 The rows are the ones of :mod:`.constraints` and :mod:`.full_space`: velocity at the
 interior knots (Eq. 16) and at each interval's stationary point (Eq. 17), acceleration at the

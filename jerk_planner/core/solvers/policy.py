@@ -52,13 +52,19 @@ from .dense_sqp import DENSE_MAX_INTERVALS
 from .sqp import SolverOptions
 from ..problem import Problem
 
-#: The dense SQP's minimum-time starts: the proportional shape (paper Eq. 20) at half its
-#: time-scaling minimum T. On the 200 recorded node requests (test/data/node_requests) it
-#: answers 190 (8 iterations in half of them), 184 at the multi-start reference's T as
-#: IPOPT alone; the scaled shape itself answers 189 but 182 at the reference, and a second
-#: start after this one (the scaled shape, uniform, feasible or a quarter) answers 2-3 more
-#: and loses one at the reference, the rest being those IPOPT also needs most time for.
-MIN_TIME_DENSE_STARTS = ('half',)
+#: The dense SQP's minimum-time starts, until one gives a minimum time: the proportional
+#: shape (paper Eq. 20) at half its time-scaling minimum T with its first, virtual,
+#: interval at 3 % of its share, then that shape as it is. A minimum time from a moving
+#: start has two kinds of local minima: one that reverses at once, in a first interval of a
+#: few milliseconds, and one that lets the start's acceleration play out over a first real
+#: gap of more than half of T, up to 2.5 x longer. On the 200 recorded node requests
+#: (test/data/node_requests): 189 at the multi-start reference's T rather than 184 from
+#: the half shape alone (and from IPOPT's own starts), 195 answered by the dense SQP rather
+#: than 190, p50 4.6 ms rather than 2.9 (14 iterations rather than 8); on 200 4-pose
+#: requests taking over 30 ms into the previous plan, IPOPT's iterations 4768 rather than
+#: 7226 (p90 56 ms rather than 93, in process). The scaled shape itself answers 189 but 182
+#: at the reference, and the half shape followed by the short first interval 183.
+MIN_TIME_DENSE_STARTS = ('half_short_first', 'half')
 #: Starts of IPOPT's minimum time, in order, until one is verified: the proportional shape
 #: (paper Eq. 20) scaled in time, a start that meets every limit (it converged in 4 of the
 #: 6 node requests where the scaled shape had not), uniform intervals (one recorded node
