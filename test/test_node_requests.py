@@ -117,13 +117,32 @@ def test_a_short_first_interval_reverses_at_once_where_the_shape_lets_the_start_
     intervals = result.spline.intervals
     assert intervals[0] < 0.02 and (intervals[0] + intervals[1]) < 0.5 * intervals.sum()
     model = IntervalModel(problem)
-    slow, _ = planner._minimum_time_dense(
+    (slow, _), _ = planner._minimum_time_dense(
         model, planner._minimum_time_starts(model, lambda: None)['half'](), SolverOptions())
     assert slow.sum() > 1.8 * result.execution_time
     assert (slow[0] + slow[1]) > 0.5 * slow.sum()
     # IPOPT from the plan's own intervals finds no shorter T: a local minimum.
     polished, _ = planner._minimum_time_in_full_space(model, intervals, SolverOptions())
     assert result.execution_time <= polished.sum() * (1 + 1e-3) + problem.servo_period
+
+
+@pytest.mark.parametrize('index', [18, 144])
+def test_a_dense_answer_far_longer_than_a_failed_starts_iterate_is_solved_again(
+        recorded, index):
+    """The short first interval's SQP stops unconverged near T; the half shape's is 2x."""
+    from jerk_planner.core import planner
+    from jerk_planner.core.solvers.sqp import IntervalModel
+    problem = recorded[index]
+    model = IntervalModel(problem)
+    starts = planner._minimum_time_starts(model, lambda: None)
+    short, iterate = planner._minimum_time_dense(model, starts['half_short_first'](),
+                                                 SolverOptions())
+    (slow, _), _ = planner._minimum_time_dense(model, starts['half'](), SolverOptions())
+    assert short is None and slow.sum() > 2 * iterate.sum()
+    result = plan(problem)
+    assert result.solver == 'full_space' and result.converged
+    assert result.execution_time < 0.5 * slow.sum()
+    assert result.execution_time == pytest.approx(iterate.sum(), rel=0.05)
 
 
 @pytest.mark.parametrize('index', [1, 5, 7])

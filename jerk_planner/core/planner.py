@@ -49,7 +49,8 @@ from .problem import LIMIT_NAMES, Mode, Problem, ProblemError
 from .sampling import sample, sampled_peaks, Samples, within_limits
 from .solvers import dense_sqp, full_space, vertex
 from .solvers.policy import (MIN_TIME_DENSE_STARTS, MIN_TIME_STARTS, MIN_TIME_UNCAPPED_STARTS,
-                             minimum_time_first, minimum_time_iterations, solvers)
+                             minimum_time_first, minimum_time_iterations, SLOWER_BASIN,
+                             SLOWER_BASIN_RATIO, solvers)
 from .solvers.sqp import IntervalModel, minimize_sqp, Preempted, SolverOptions, SqpResult
 from .spline import KnotSpline
 
@@ -812,13 +813,32 @@ def _short_first(intervals, min_interval):
 
 
 def _minimum_time_dense_starts(model, starts, options):
-    """Return the dense SQP's minimum time from the first of its starts giving one, or None."""
+    """
+    Return the dense SQP's minimum time from the first of its starts giving one, or None.
+
+    Where an earlier start's last iterate, nearly feasible, is much shorter than the answer
+    (:data:`.solvers.policy.SLOWER_BASIN`), the answer is likely the slower kind of local
+    minimum: IPOPT from that iterate replaces it if it finds a shorter T.
+    """
+    iterates = []
     for name in MIN_TIME_DENSE_STARTS:
-        found = None if options.should_stop else _minimum_time_dense(
-            model, starts[name](), options)
+        if options.should_stop:
+            return None
+        found, iterate = _minimum_time_dense(model, starts[name](), options)
         if found is not None:
-            return found
-    return None
+            break
+        iterates.append(iterate)
+    else:
+        return None
+    for iterate in iterates:
+        ratios = limit_ratios(model.spline(iterate), model.problem.limits)
+        if (found[0].sum() > SLOWER_BASIN * iterate.sum()
+                and np.abs(ratios).max() < SLOWER_BASIN_RATIO and not options.should_stop):
+            faster = _minimum_time_in_full_space(model, iterate, options,
+                                                 minimum_time_iterations(model.problem))
+            if faster is not None and faster[0].sum() < found[0].sum():
+                return faster
+    return found
 
 
 def _start_near_minimum_time(model, h0, options):
@@ -846,17 +866,19 @@ def _start_near_minimum_time(model, h0, options):
 
 def _minimum_time_dense(model, start, options):
     """
-    Return the dense SQP's minimum-time intervals and result from ``start``, or None.
+    Return the dense SQP's minimum time from ``start`` and its last iterate (s).
 
-    Where the SQP ends unconverged, its last iterate is moved onto its active limit rows
-    (where it is beyond them) and kept if it is then within :data:`STATIONARITY_TOLERANCE`
-    of a KKT point (:mod:`.solvers.vertex`); its result says so.
+    The minimum time is its intervals and result, or None. Where the SQP ends unconverged,
+    its last iterate is moved onto its active limit rows (where it is beyond them) and kept
+    if it is then within :data:`STATIONARITY_TOLERANCE` of a KKT point
+    (:mod:`.solvers.vertex`); its result says so.
     """
     problem = model.problem
     result = dense_sqp.solve_dense(
         problem, model.spline(np.maximum(start, problem.min_interval)), SOLVER_MARGIN,
         max_iterations=min(options.max_iterations, dense_sqp.MAX_ITERATIONS),
         jerk_weight=0.0, time_weight=1.0)
+    intervals = result.intervals
     if not result.converged:
         intervals = vertex.onto_active_rows(model, result.intervals, SOLVER_MARGIN)
         residual = vertex.stationarity(model, intervals)
@@ -865,8 +887,8 @@ def _minimum_time_dense(model, start, options):
                 f'{result.message}, {REPAIRED} (KKT residual {residual:.1e})'))
     if not result.converged or not _exactly_feasible(model.spline(result.intervals), problem):
         logger.info('dense SQP minimum time ended with %s', result.message)
-        return None
-    return result.intervals, _as_sqp_result(result)
+        return None, intervals
+    return (result.intervals, _as_sqp_result(result)), intervals
 
 
 def _minimum_time_in_full_space(model, start, options, cap=None):

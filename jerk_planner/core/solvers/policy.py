@@ -24,8 +24,10 @@ fixed_time, up to :data:`DENSE_MAX_INTERVALS`      dense_sqp, full_space, reduce
 fixed_time, more intervals                        full_space, reduced, start
 fixed_time, a part of a long path (paper Eq. 11)  full_space, reduced unless IPOPT found the
                                                   part infeasible, start (:func:`for_parts`)
-min_time, up to :data:`DENSE_MAX_INTERVALS`        dense_sqp from :data:`MIN_TIME_DENSE_STARTS`,
-                                                  then as below
+min_time, up to :data:`DENSE_MAX_INTERVALS`        dense_sqp from :data:`MIN_TIME_DENSE_STARTS`
+                                                  (full_space from an earlier start's
+                                                  iterate where the answer is
+                                                  :data:`SLOWER_BASIN` longer), then as below
 min_time                                          full_space from each of
                                                   :data:`MIN_TIME_STARTS` (at most
                                                   :data:`MIN_TIME_MAX_ITERATIONS` each),
@@ -65,6 +67,13 @@ from ..problem import Problem
 #: 7226 (p90 56 ms rather than 93, in process). The scaled shape itself answers 189 but 182
 #: at the reference, and the half shape followed by the short first interval 183.
 MIN_TIME_DENSE_STARTS = ('half_short_first', 'half')
+#: A dense answer longer than this many times an earlier start's last iterate, which meets
+#: every limit to :data:`SLOWER_BASIN_RATIO`, is likely the slower kind of minimum: IPOPT
+#: then runs from that iterate (:func:`.planner.plan`). On the recorded requests it ran 11
+#: times and 196 are at the reference rather than 189; on 200 4-pose requests taking over
+#: 30 ms into the previous plan, 11 times, IPOPT's iterations 4371 rather than 4768.
+SLOWER_BASIN = 1.3
+SLOWER_BASIN_RATIO = 2.0
 #: Starts of IPOPT's minimum time, in order, until one is verified: the proportional shape
 #: (paper Eq. 20) scaled in time, a start that meets every limit (it converged in 4 of the
 #: 6 node requests where the scaled shape had not), uniform intervals (one recorded node
