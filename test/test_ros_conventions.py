@@ -31,6 +31,7 @@ from jerk_planner.core.stewart import strokes
 from jerk_planner.demo import joint_request, pose_request, roll_request
 from jerk_planner.processes import isolated_environment, start_node, stop_node, wait_until
 import numpy as np
+import pytest
 import yaml
 
 PARAMS = str(config_path('stewart_platform.yaml'))
@@ -381,6 +382,24 @@ def test_a_newer_request_preempts_a_long_solve(tmp_path):
         spin(1.0)
         assert len(plans) == 2 and not any('40' in m.split(',')[0] for m in messages
                                            if m.startswith('fixed_time')), messages
+
+
+def test_the_first_lead_covers_the_longest_of_the_last_solves_of_a_size():
+    import collections
+    from jerk_planner.core.planner_settings import PlannerSettings
+    from jerk_planner.core.poses import ros_parameters
+    from jerk_planner.ros.planner_node import _first_lead, RECENT_SOLVES
+    settings = PlannerSettings.from_parameters(ros_parameters(read_yaml(
+        config_path('stewart_platform.yaml'))))
+    recent = collections.deque(maxlen=RECENT_SOLVES)
+    assert _first_lead(settings, recent) == settings.replan_lead_time
+    recent.append(0.3)
+    for _ in range(RECENT_SOLVES - 1):
+        recent.append(0.01)
+        assert _first_lead(settings, recent) == pytest.approx(
+            settings.replan_lead_time + 0.6)
+    recent.append(0.01)
+    assert _first_lead(settings, recent) == settings.replan_lead_time
 
 
 def test_a_request_as_slow_as_the_last_of_its_size_is_solved_once(tmp_path):

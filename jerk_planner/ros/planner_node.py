@@ -134,6 +134,14 @@ def _lead_after(settings, solve_time):
     return settings.replan_lead_time + 2 * solve_time
 
 
+def _first_lead(settings, recent_solves):
+    """Return a request's first lead (s), from the last solve times (s) of its size."""
+    longest = max(recent_solves, default=0.0)
+    if longest > settings.replan_lead_time / 2:
+        return _lead_after(settings, longest)
+    return settings.replan_lead_time
+
+
 @dataclass(frozen=True)
 class _StreamWindow:
     """Arrival times (ns) of the strokes of a stream request."""
@@ -603,11 +611,9 @@ class PlannerNode(Node):
         100 100-pose requests at the 20 ms cycle: p99 758 ms rather than 1405 with the last
         request's solve alone (whose time varies 3-10x from one request to the next).
         """
-        lead = settings.replan_lead_time
         recent = self._solve_times.setdefault(request.waypoints.shape[0],
                                               collections.deque(maxlen=RECENT_SOLVES))
-        if recent and max(recent) > settings.replan_lead_time / 2:
-            lead = _lead_after(settings, max(recent))
+        lead = _first_lead(settings, recent)
         for _ in range(MAX_PLANNING_ATTEMPTS):
             started = time.monotonic()
             stamp, start = self._takeover(settings, lead)
