@@ -202,3 +202,24 @@ def test_at_its_minimum_t_a_request_keeps_the_minimum_time_intervals_if_the_poli
     assert result.feasible and 'at the minimum-time intervals' in result.message, result.message
     # Those of the minimum time's servo-grid step only, none for the polish.
     assert sum(fixed_time_solves) == minimum_time_phase
+
+
+def test_a_requests_solve_time_covers_its_minimum_time_and_its_fixed_time_solve(monkeypatch):
+    """extend_time at the 20 ms cycle: the minimum time first, then the fixed T."""
+    from jerk_planner.core import request
+    settings = PlannerSettings.from_parameters(ros_parameters(read_yaml(
+        config_path('stewart_platform.yaml'))))
+    problem = load_problem(RECORDED[1])
+    start = MotionState(problem.waypoints[0], problem.boundary.start_velocity,
+                        problem.boundary.start_acceleration)
+    fastest = []
+    solve = request._fastest
+
+    def recorded_fastest(*args, **kwargs):
+        fastest.append(solve(*args, **kwargs))
+        return fastest[-1]
+    monkeypatch.setattr(request, '_fastest', recorded_fastest)
+    result = request.plan_request(settings, problem.waypoints[1:], start=start,
+                                  cycle=settings.instruction_cycle)
+    assert result.feasible and 'extended T' in result.message and len(fastest) == 1
+    assert result.solve_time_s >= fastest[0].solve_time_s

@@ -25,6 +25,7 @@ platform also against the stroke range.
 
 from dataclasses import dataclass, replace
 import math
+import time
 
 import numpy as np
 
@@ -156,9 +157,11 @@ def plan_request(settings, waypoints, requested_time=None, start: MotionState = 
     Plan
         ``OK`` and verified, or not ``OK`` with the reason in its message. With
         ``on_infeasible = extend_time`` an infeasible T is replaced by the minimum
-        feasible T, and the message says so.
+        feasible T, and the message says so. Its ``solve_time_s`` is the whole request's,
+        every solve it took included (a minimum time solved first, then the fixed T).
 
     """
+    started = time.perf_counter()
     if settings.solver_time_budget:
         options = options.within(settings.solver_time_budget)
     waypoints = check_request(settings, waypoints, requested_time, times)
@@ -217,7 +220,7 @@ def plan_request(settings, waypoints, requested_time=None, start: MotionState = 
         if (result.status is PlanStatus.INFEASIBLE and settings.on_infeasible == 'extend_time'
                 and settings.timing == 'anchored'):
             result = _stretched(problem, settings, options, result)
-    return check_strokes(result, settings)
+    return replace(check_strokes(result, settings), solve_time_s=time.perf_counter() - started)
 
 
 def _stretched(problem, settings, options, result):
