@@ -59,7 +59,8 @@ logger = logging.getLogger(__name__)
 #: A minimum time the dense SQP did not converge to (its iteration cap, or its step vanished
 #: at a vertex) is kept, moved onto its active limit rows where it is beyond them, when its
 #: KKT residual (relative to |grad T|) is at most this. On 200 4-pose node requests taking
-#: over 30 ms into the previous plan (the latency bench's kind), 122 of the SQP's 178
+#: over 30 ms into the previous plan (the latency bench's kind), from the half shape alone
+#: (before :data:`.solvers.policy.MIN_TIME_DENSE_STARTS` had two), 122 of the SQP's 178
 #: unconverged minimum times were kept, in about 8 ms where IPOPT takes about 60, every one
 #: within 0.1 % of IPOPT's T; with 1e-2, one more, 0.38 % above it (residual 9.2e-3). On
 #: the recorded requests the same 190 are answered by the dense SQP either way.

@@ -37,8 +37,9 @@ ACTIVE_BAND = 1e-3
 #: Singular values of the active rows' Jacobian below this share of the largest are
 #: dropped from a step: the flat directions (two virtual intervals trading time), along
 #: which a least-norm step with every direction kept ran to seconds. On 200 4-pose node
-#: requests taking over 30 ms into the previous plan, 144 minimum times answered by the
-#: dense SQP and this repair rather than 123 (1e-10), none further than 0.1 % above IPOPT's.
+#: requests taking over 30 ms into the previous plan, from the half shape alone, 144
+#: minimum times answered by the dense SQP and this repair rather than 123 (1e-10), none
+#: further than 0.1 % above IPOPT's.
 SINGULAR_CUTOFF = 1e-4
 #: Gauss-Newton steps at most, and the halvings of each.
 STEPS = 4
