@@ -26,6 +26,9 @@ thread_policy.apply()
 os.environ['ROS_DOMAIN_ID'] = str(random.SystemRandom().randint(1, 100))
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('ROS_LOG_DIR', os.path.join(os.getcwd(), 'runs', 'ros_log'))
+# The dense SQP's compiled libraries (jerk_planner.core.solvers.compiled) in the checkout's
+# runs/, kept from one test run to the next, rather than in the user's cache.
+os.environ.setdefault('JERK_PLANNER_CACHE', os.path.join(os.getcwd(), 'runs', 'solver_cache'))
 # The same Fast DDS profile as the nodes the tests start (see jerk_planner.processes).
 os.environ.setdefault('FASTRTPS_DEFAULT_PROFILES_FILE', str(config_path('fastdds_localhost.xml')))
 

@@ -17,13 +17,13 @@ from pathlib import Path
 
 from jerk_planner.config_files import config_path
 from jerk_planner.core.constraints import exact_peaks
-from jerk_planner.core.planner import (minimum_time_intervals, plan, PlanStatus,
-                                       prepare_solvers, proportional_intervals,
+from jerk_planner.core.planner import (compile_solvers, minimum_time_intervals, plan,
+                                       PlanStatus, prepare_solvers, proportional_intervals,
                                        scaled_feasible_time, SOLVER_MARGIN,
                                        STATIONARITY_TOLERANCE)
 from jerk_planner.core.problem import Boundary
 from jerk_planner.core.problem_file import load_problem
-from jerk_planner.core.solvers import dense_sqp, full_space, vertex
+from jerk_planner.core.solvers import compiled as compiled_module, dense_sqp, full_space, vertex
 from jerk_planner.core.solvers.sqp import IntervalModel, SolverOptions
 from jerk_planner.core.spline import solve_spline
 import numpy as np
@@ -105,17 +105,28 @@ def test_a_failed_dense_solve_falls_back_to_ipopt(monkeypatch):
     assert result.objective == pytest.approx(plan(problem).objective, rel=1e-6)
 
 
-def test_prepared_solvers_are_the_ones_a_plan_then_uses():
-    """The node builds them at start-up, so that no request waits for a build."""
-    problem = smooth_problem(4, 1.0)
+def _built_solvers():
+    return (dense_sqp._interpreted.cache_info().currsize,
+            {key: id(solver) for key, solver in dense_sqp._loaded.items()},
+            full_space._solver.cache_info().currsize)
+
+
+@pytest.mark.parametrize('compiled', [False, True])
+def test_prepared_solvers_are_the_ones_a_plan_then_uses(compiled, tmp_path, monkeypatch):
+    """The node builds (or loads) them at start-up, so that no request waits for a build."""
+    monkeypatch.setenv(compiled_module.CACHE_VARIABLE, str(tmp_path))
+    problem = smooth_problem(2, 1.0, joint_count=2)
+    count = problem.interval_count
     dense_sqp.forget_solvers()
     full_space.forget_solvers()
+    if compiled:
+        assert compile_solvers(problem.joint_count, [count]) == {count: compiled_module.COMPILED}
     prepare_solvers(problem.joint_count, [problem.interval_count])
-    built = dense_sqp._solver.cache_info()
-    assert built.currsize == 1 and full_space._solver.cache_info().currsize == 1
+    built = _built_solvers()
+    assert built[0] == 1 and len(built[1]) == compiled and built[2] == 1
     assert plan(problem).status is PlanStatus.OK
-    used = dense_sqp._solver.cache_info()
-    assert used.currsize == 1 and used.hits == built.hits + 1
+    assert _built_solvers() == built
+    dense_sqp.forget_solvers()
 
 
 def test_a_minimum_time_whose_step_vanished_at_a_vertex_is_kept_for_its_stationarity():

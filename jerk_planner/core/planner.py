@@ -511,7 +511,8 @@ def _solve_in_casadi(model, h0, options, jerk_weight=1.0, time_weight=0.0):
             not options.should_stop):
         dense = dense_sqp.solve_dense(problem, model.spline(h0), SOLVER_MARGIN,
                                       max_iterations=min(options.max_iterations,
-                                                         dense_sqp.MAX_ITERATIONS))
+                                                         dense_sqp.MAX_ITERATIONS),
+                                      use_compiled=options.compiled)
         if (dense.converged and _exactly_feasible(model.spline(dense.intervals), problem)) or (
                 not options.fall_back):
             return dense
@@ -545,6 +546,8 @@ def prepare_solvers(joint_count: int, interval_counts,
     """
     Build the casadi solvers of these problem sizes ahead of their first solve.
 
+    The dense SQP's is loaded from the solver cache where :func:`compile_solvers` has put it.
+
     A size's first solve builds its solvers otherwise: 17-140 ms for the dense SQP (3-16
     intervals, 6 joints) and about 15 ms for IPOPT, which was the whole tail of the planner
     node's latency (the slowest 3 of 200 requests of 4 poses, 29-36 ms against at most 6).
@@ -553,10 +556,43 @@ def prepare_solvers(joint_count: int, interval_counts,
             options.formulation == 'reduced'):
         return
     for count in interval_counts:
-        if options.formulation != 'full_space' and count <= dense_sqp.DENSE_MAX_INTERVALS:
+        if _dense_size(count, options):
             dense_sqp.prepare(count, joint_count,
-                              min(options.max_iterations, dense_sqp.MAX_ITERATIONS))
+                              min(options.max_iterations, dense_sqp.MAX_ITERATIONS),
+                              use_compiled=options.compiled)
         full_space.prepare(count, joint_count, options.max_iterations)
+
+
+def _dense_size(interval_count: int, options: SolverOptions) -> bool:
+    """Whether the dense SQP may solve problems of this many intervals."""
+    return options.formulation != 'full_space' and (
+        interval_count <= dense_sqp.DENSE_MAX_INTERVALS)
+
+
+def compile_solvers(joint_count: int, interval_counts,
+                    options: SolverOptions = SolverOptions(), should_stop=None,
+                    starting=None) -> dict:
+    """
+    Compile the dense SQP of these sizes into the solver cache, unless it is there already.
+
+    Blocks while the C compiler runs (4-13 s a size of 3-9 intervals of 6 joints, once per
+    machine: :mod:`.solvers.compiled`); solves of a size then load its library, in this
+    process or any other. ``should_stop``: polled while compiling, True ends at once;
+    ``starting``: called with the interval count before each compilation. Returns each
+    size's status (``'cached'``, ``'compiled'`` or ``'failed'``), for the
+    sizes the dense SQP solves.
+    """
+    if not full_space.available() or options.finite_differences or (
+            options.formulation == 'reduced' or not options.compiled):
+        return {}
+    statuses = {}
+    for count in interval_counts:
+        if should_stop is not None and should_stop():
+            break
+        if _dense_size(count, options):
+            statuses[count] = dense_sqp.compile_solver(count, joint_count, should_stop,
+                                                       starting)
+    return statuses
 
 
 def _solve_fixed_time(model, duration, h0, options):
@@ -878,7 +914,7 @@ def _minimum_time_dense(model, start, options):
     result = dense_sqp.solve_dense(
         problem, model.spline(np.maximum(start, problem.min_interval)), SOLVER_MARGIN,
         max_iterations=min(options.max_iterations, dense_sqp.MAX_ITERATIONS),
-        jerk_weight=0.0, time_weight=1.0)
+        jerk_weight=0.0, time_weight=1.0, use_compiled=options.compiled)
     intervals = result.intervals
     if not result.converged:
         intervals = vertex.onto_active_rows(model, result.intervals, SOLVER_MARGIN)

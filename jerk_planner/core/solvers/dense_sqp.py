@@ -38,9 +38,12 @@ interior knots (Eq. 18) and the jerk of each interval (Eq. 19), each divided by 
 from __future__ import annotations
 
 import functools
+import logging
+import sys
 
 import numpy as np
 
+from . import compiled, full_space
 from .full_space import NlpResult, velocity_extremum
 from ..objective import jerk_integral
 from ..problem import Problem
@@ -115,8 +118,67 @@ def _spline_expressions(h, waypoints, boundary):
 DUAL_TOLERANCE_FACTOR = 10
 
 
+logger = logging.getLogger(__name__)
+#: The solvers loaded from compiled libraries (:mod:`.compiled`), by size and options; None
+#: where a library would not load.
+_loaded = {}
+
+
+def _solver(interval_count: int, joint_count: int, max_iterations: int, tolerance: float,
+            use_compiled: bool = True):
+    """
+    Return the SQP solver of one problem size: compiled once its library is in the cache.
+
+    A library compiled by :func:`compile_solver` (in this process or another) is loaded at
+    the first solve that finds it; until then, and with ``use_compiled`` False, the solver
+    is the one casadi interprets (:func:`_interpreted`), with the same results.
+    """
+    key = (interval_count, joint_count, max_iterations, tolerance)
+    if use_compiled:
+        solver = _loaded.get(key)
+        if solver is None and key not in _loaded:
+            path = _library(interval_count, joint_count)
+            if path.exists():
+                solver = _loaded[key] = _load(path, max_iterations, tolerance)
+        if solver is not None:
+            return solver
+    return _interpreted(*key)
+
+
+def _library(interval_count: int, joint_count: int):
+    """Return where the compiled library of one size is cached (:mod:`.compiled`)."""
+    sources = compiled.module_sources(sys.modules[__name__], full_space)
+    return compiled.library_path(f'dense_sqp_{interval_count}x{joint_count}', sources,
+                                 interval_count, joint_count)
+
+
+def _load(path, max_iterations: int, tolerance: float):
+    """Return the solver whose functions are in the library at ``path``, or None."""
+    import casadi as ca
+    try:
+        return ca.nlpsol(SOLVER, 'sqpmethod', str(path), _options(max_iterations, tolerance))
+    except RuntimeError as error:
+        logger.warning('cannot load %s, the dense SQP stays interpreted: %s', path, error)
+        return None
+
+
+def _options(max_iterations: int, tolerance: float) -> dict:
+    """Return the options of casadi's ``sqpmethod``."""
+    return {'qpsol': 'daqp', 'qpsol_options': {'error_on_fail': False},
+            'convexify_strategy': 'eigen-clip', 'max_iter_ls': LINE_SEARCH_STEPS,
+            'max_iter': max_iterations,
+            'tol_pr': tolerance, 'tol_du': DUAL_TOLERANCE_FACTOR * tolerance,
+            'error_on_fail': False,
+            'print_header': False, 'print_iteration': False, 'print_status': False,
+            'print_time': False,
+            # A line-search trial step can make the spline NaN (casadi then shortens the
+            # step); the answer is checked on its own, the warning is only noise.
+            'show_eval_warnings': False}
+
+
 @functools.lru_cache(maxsize=32)
-def _solver(interval_count: int, joint_count: int, max_iterations: int, tolerance: float):
+def _interpreted(interval_count: int, joint_count: int, max_iterations: int,
+                 tolerance: float):
     """
     Build the SQP solver for one problem size, once: the problem's data come as parameters.
 
@@ -148,34 +210,50 @@ def _solver(interval_count: int, joint_count: int, max_iterations: int, toleranc
         ca.vec(extremum / ca.repmat(velocity_limit, count, 1)))
     jerk = ca.sum1(ca.sum2(step**2) / h)
     p = ca.vertcat(ca.vec(waypoints), *(row.T for row in rows), jerk_weight, time_weight)
-    options = {'qpsol': 'daqp', 'qpsol_options': {'error_on_fail': False},
-               'convexify_strategy': 'eigen-clip', 'max_iter_ls': LINE_SEARCH_STEPS,
-               'max_iter': max_iterations,
-               'tol_pr': tolerance, 'tol_du': DUAL_TOLERANCE_FACTOR * tolerance,
-               'error_on_fail': False,
-               'print_header': False, 'print_iteration': False, 'print_status': False,
-               'print_time': False,
-               # A line-search trial step can make the spline NaN (casadi then shortens
-               # the step); the answer is checked on its own, the warning is only noise.
-               'show_eval_warnings': False}
     nlp = {'x': h, 'p': p, 'f': jerk_weight * jerk + time_weight * ca.sum1(h), 'g': g}
-    return ca.nlpsol('jerk_dense_sqp', 'sqpmethod', nlp, options)
+    return ca.nlpsol(SOLVER, 'sqpmethod', nlp, _options(max_iterations, tolerance))
 
 
 def prepare(interval_count: int, joint_count: int, max_iterations: int = MAX_ITERATIONS,
-            tolerance: float = 1e-10):
-    """Build the solver of one size now, for the first :func:`solve_dense` of that size."""
-    _solver(interval_count, joint_count, max_iterations, tolerance)
+            tolerance: float = 1e-10, use_compiled: bool = True):
+    """
+    Build (or load) the solver of one size now, for the first :func:`solve_dense` of it.
+
+    The interpreted one is built too, for the code generation of :func:`compile_solver`.
+    """
+    _interpreted(interval_count, joint_count, max_iterations, tolerance)
+    _solver(interval_count, joint_count, max_iterations, tolerance, use_compiled)
+
+
+def compile_solver(interval_count: int, joint_count: int, should_stop=None,
+                   starting=None) -> str:
+    """
+    Compile the solver of one size into the cache unless it is there.
+
+    Blocks for the compilation (4-13 s for 3-9 intervals of 6 joints, 53 s for 16); every
+    later :func:`solve_dense` of the size, in any process, loads it. ``starting`` is called
+    with the interval count before it compiles. Returns
+    :func:`.compiled.compile_library`'s status.
+    """
+    path = _library(interval_count, joint_count)
+    if path.exists():
+        return compiled.CACHED
+    if starting is not None:
+        starting(interval_count)
+    return compiled.compile_library(
+        _interpreted(interval_count, joint_count, MAX_ITERATIONS, 1e-10), path, should_stop)
 
 
 def forget_solvers():
     """Drop every cached solver, so that the next solve of each size builds its own."""
-    _solver.cache_clear()
+    _interpreted.cache_clear()
+    _loaded.clear()
 
 
 def solve_dense(problem: Problem, start: KnotSpline, margin: float,
                 max_iterations: int = MAX_ITERATIONS, tolerance: float = 1e-10,
-                jerk_weight: float = 1.0, time_weight: float = 0.0) -> NlpResult:
+                jerk_weight: float = 1.0, time_weight: float = 0.0,
+                use_compiled: bool = True) -> NlpResult:
     """
     Minimise k_J * jerk integral + k_T * T subject to the limits (paper Eq. 13-19) by SQP.
 
@@ -198,6 +276,8 @@ def solve_dense(problem: Problem, start: KnotSpline, margin: float,
         infeasibility, :data:`DUAL_TOLERANCE_FACTOR` times it to the dual one.
     jerk_weight, time_weight : float
         k_J (per units^2 / s^5) and k_T (per s), as for :func:`.full_space.solve_full_space`.
+    use_compiled : bool
+        Whether a compiled library of the size, if cached, is used (:func:`_solver`).
 
     """
     count = problem.interval_count
@@ -209,7 +289,7 @@ def solve_dense(problem: Problem, start: KnotSpline, margin: float,
         boundary.start_acceleration, boundary.end_velocity, boundary.end_acceleration,
         limits.velocity, limits.acceleration, limits.jerk,
         [jerk_weight / reference, time_weight / reference]])
-    solver = _solver(count, problem.joint_count, max_iterations, tolerance)
+    solver = _solver(count, problem.joint_count, max_iterations, tolerance, use_compiled)
     shrink = 1 - margin
     rows = solver.size_out('g')[0] - 1
     total = [duration, duration] if time_weight == 0 else [0.0, np.inf]

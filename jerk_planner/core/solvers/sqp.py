@@ -107,6 +107,9 @@ class SolverOptions:
         ``'auto'``: when casadi is installed, ``'dense_sqp'`` up to
         :data:`.dense_sqp.DENSE_MAX_INTERVALS` intervals and ``'full_space'`` beyond.
         Finite differences and anchoring always use SLSQP.
+    compiled : bool
+        Whether the dense SQP uses its compiled functions where they are in the cache
+        (:mod:`.compiled`); the plan is the same either way, only its solve time differs.
 
     """
 
@@ -120,6 +123,7 @@ class SolverOptions:
     formulation: str = 'auto'
     fall_back: bool = True
     preempted: Callable[[], bool] | None = None
+    compiled: bool = True
 
     def __post_init__(self):
         if self.formulation not in FORMULATIONS:

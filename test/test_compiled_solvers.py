@@ -1,0 +1,100 @@
+# Copyright 2026 jerk_planner developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The dense SQP compiled into the solver cache: the same plans, or none of it (#17)."""
+import dataclasses
+import logging
+from pathlib import Path
+import tempfile
+
+from jerk_planner.core.planner import compile_solvers, plan, PlanStatus
+from jerk_planner.core.problem import Mode
+from jerk_planner.core.problem_file import load_problem
+from jerk_planner.core.solvers import compiled, dense_sqp
+from jerk_planner.core.solvers.sqp import SolverOptions
+import numpy as np
+import pytest
+from support import smooth_problem
+
+REQUESTS = Path(__file__).parent / 'data' / 'node_requests'
+INTERPRETED = SolverOptions(compiled=False)
+
+
+@pytest.fixture
+def empty_cache(tmp_path, monkeypatch):
+    """Give the test a solver cache of its own, and no solver loaded before or after it."""
+    monkeypatch.setenv(compiled.CACHE_VARIABLE, str(tmp_path))
+    dense_sqp.forget_solvers()
+    yield tmp_path
+    dense_sqp.forget_solvers()
+
+
+def _loaded_sizes():
+    return {key[0] for key, solver in dense_sqp._loaded.items() if solver is not None}
+
+
+def test_a_compiled_solver_plans_the_same_to_the_last_bit():
+    """Recorded 3-pose requests (5 intervals), min_time and fixed_time near their minimum."""
+    problems = [problem for problem in (load_problem(path)
+                                        for path in sorted(REQUESTS.glob('request_*.yaml')))
+                if problem.interval_count == 5][:8]
+    assert len(problems) == 8
+    joints = problems[0].joint_count
+    assert compile_solvers(joints, [5])[5] in (compiled.CACHED, compiled.COMPILED)
+    assert compile_solvers(joints, [5]) == {5: compiled.CACHED}
+    dense_sqp.forget_solvers()
+    for problem in problems:
+        minimum = plan(problem)
+        assert minimum.solver == 'dense_sqp' and 5 in _loaded_sizes()
+        fixed = dataclasses.replace(problem, mode=Mode.FIXED_TIME,
+                                    execution_time=1.02 * minimum.execution_time)
+        for compiled_plan, options in ((minimum, problem), (plan(fixed), fixed)):
+            interpreted = plan(options, options=INTERPRETED)
+            assert compiled_plan.status is PlanStatus.OK
+            assert np.array_equal(compiled_plan.intervals, interpreted.intervals)
+            assert compiled_plan.objective == interpreted.objective
+            assert compiled_plan.iterations == interpreted.iterations
+
+
+def test_without_a_compiler_the_solver_stays_interpreted(empty_cache, monkeypatch, caplog):
+    monkeypatch.setenv('CC', 'no-such-compiler')
+    problem = smooth_problem(2, 1.0, joint_count=2)
+    with caplog.at_level(logging.WARNING):
+        assert compile_solvers(2, [problem.interval_count]) == {
+            problem.interval_count: compiled.FAILED}
+    assert 'no C compiler (CC=no-such-compiler)' in caplog.text
+    assert not any(empty_cache.iterdir())
+    assert plan(problem).status is PlanStatus.OK and not _loaded_sizes()
+
+
+def test_a_stopped_compilation_leaves_nothing_behind(empty_cache):
+    """The node stops its compiler when it shuts down: no library, no scratch directory."""
+    scratch = set(Path(tempfile.gettempdir()).glob('jerk_planner_compile_*'))
+    polls = []
+    status = dense_sqp.compile_solver(3, 2, should_stop=lambda: polls.append(1) or True)
+    assert status == compiled.FAILED and polls
+    assert not any(empty_cache.iterdir())
+    assert set(Path(tempfile.gettempdir()).glob('jerk_planner_compile_*')) == scratch
+
+
+def test_a_damaged_library_is_not_used(empty_cache, caplog):
+    problem = smooth_problem(2, 1.0, joint_count=2)
+    library = dense_sqp._library(problem.interval_count, 2)
+    library.write_bytes(b'not a shared library')
+    with caplog.at_level(logging.WARNING):
+        result = plan(problem)
+    assert f'cannot load {library}' in caplog.text
+    assert result.status is PlanStatus.OK and result.solver == 'dense_sqp'
+    assert not _loaded_sizes()
+    assert np.array_equal(result.intervals, plan(problem, options=INTERPRETED).intervals)
