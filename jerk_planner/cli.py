@@ -19,6 +19,7 @@ import argparse
 import json
 from pathlib import Path
 import sys
+import time
 
 import numpy as np
 
@@ -27,10 +28,11 @@ from .bags.bag import BagError
 from .bags.bag_analysis import COMMAND_TOPIC, FEEDBACK_TOPIC
 from .config_files import config_path
 from .core import paper_cases
-from .core.planner import plan as plan_problem, prepare_solvers
+from .core.planner import compile_solvers, plan as plan_problem, prepare_solvers
 from .core.poses import load_platform, load_pose_problem
 from .core.problem import LIMIT_NAMES, ProblemError
 from .core.problem_file import load_problem
+from .core.solvers.compiled import cache_directory
 from .core.stewart import KinematicsError
 from .tables import table
 
@@ -96,6 +98,41 @@ def command_plan(args):
         prepare_solvers(problem.joint_count, [problem.interval_count])
         status = max(status, _emit(plan_problem(problem), args,
                                    source=path if len(problems) > 1 else None))
+    return status
+
+
+def _interval_counts(text: str) -> range:
+    first, _, last = text.partition('-')
+    try:
+        counts = range(int(first), int(last or first) + 1)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'expected FIRST-LAST or one count, got {text!r}')
+    if not counts or counts.start < 3:
+        raise argparse.ArgumentTypeError('expected counts of at least 3 (two via points), '
+                                         f'FIRST <= LAST, got {text!r}')
+    return counts
+
+
+def _joint_count(text: str) -> int:
+    try:
+        count = int(text)
+    except ValueError:
+        count = 0
+    if count < 1:
+        raise argparse.ArgumentTypeError(f'expected a joint count of at least 1, got {text!r}')
+    return count
+
+
+def command_compile_solvers(args):
+    """Compile the dense SQP of each size unless it is cached; exit 1 if one failed."""
+    status = 0
+    for count in args.intervals:
+        started = time.perf_counter()
+        result = compile_solvers(args.joints, [count]).get(count, 'not solved by the dense SQP')
+        print(f'{count} intervals, {args.joints} joints: {result} '
+              f'({time.perf_counter() - started:.1f} s)', flush=True)
+        status = max(status, int(result == 'failed'))
+    print(f'solver cache: {cache_directory()}')
     return status
 
 
@@ -315,6 +352,15 @@ def build_parser():
     recover.add_argument('--out', metavar='DIR', help='folder of the new bag (default: '
                          '<bag>_recovered beside it)')
     recover.set_defaults(run=command_recover)
+    compiling = commands.add_parser('compile-solvers', help='compile the dense SQP of these '
+                                    'sizes into the solver cache (the planner node does it '
+                                    'in the background at its first start)')
+    compiling.add_argument('--joints', type=_joint_count, default=6,
+                           help='joint count (default 6)')
+    compiling.add_argument('--intervals', type=_interval_counts, default=range(3, 9),
+                           metavar='FIRST-LAST',
+                           help="interval counts (default 3-8, the planner node's)")
+    compiling.set_defaults(run=command_compile_solvers)
     record = commands.add_parser('record-requests', help="write the planner node's own "
                                  'minimum-time problems of seeded roll requests as files')
     record.add_argument('--params-file', default=str(config_path('stewart_platform.yaml')),

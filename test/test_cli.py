@@ -208,3 +208,29 @@ def test_every_verb_turns_bad_input_into_one_line(tmp_path, capsys, monkeypatch,
     assert re.search(message, err), err
     assert sorted(p.name for p in folder.iterdir()) == sorted(
         ['latin1.yaml', 'deep.yaml', 'empty_bag', 'broken.mcap', 'a_file', 'a_folder'])
+
+
+def test_compile_solvers_compiles_once_then_finds_them_cached(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv('JERK_PLANNER_CACHE', str(tmp_path))
+    argv = ['compile-solvers', '--joints', '2', '--intervals', '3']
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert '3 intervals, 2 joints: compiled' in out and f'solver cache: {tmp_path}' in out
+    assert main(argv) == 0
+    assert '3 intervals, 2 joints: cached' in capsys.readouterr().out
+    monkeypatch.setenv('CC', 'no-such-compiler')
+    assert main(['compile-solvers', '--joints', '2', '--intervals', '4']) == 1
+    assert '4 intervals, 2 joints: failed' in capsys.readouterr().out
+    assert len(list(tmp_path.iterdir())) == 1
+
+
+@pytest.mark.parametrize('argv, message', [
+    (['--joints', '0'], "--joints: expected a joint count of at least 1, got '0'"),
+    (['--intervals', '2'], '--intervals: expected counts of at least 3 (two via points)'),
+    (['--intervals', '5-x'], "--intervals: expected FIRST-LAST or one count, got '5-x'"),
+    (['--intervals', '8-5'], "FIRST <= LAST, got '8-5'"),
+])
+def test_compile_solvers_names_a_bad_argument(capsys, argv, message):
+    with pytest.raises(SystemExit) as stopped:
+        main(['compile-solvers', *argv])
+    assert stopped.value.code == 2 and message in capsys.readouterr().err

@@ -57,7 +57,7 @@ from .. import thread_policy
 from ..codec.cdr import encode_joint_trajectory
 from ..codec.waypoint_messages import (joint_waypoints_from_message, path_from_message,
                                        pose_arrays, poses_from_message)
-from ..core.planner import prepare_solvers
+from ..core.planner import compile_solvers, prepare_solvers
 from ..core.planner_settings import DEFAULTS, DESCRIPTIONS, PlannerSettings, RANGES, READ_ONLY
 from ..core.poses import PLATFORM_DESCRIPTIONS, PLATFORM_KEYS
 from ..core.problem import Mode, ProblemError
@@ -82,6 +82,7 @@ MAX_PLANNING_ATTEMPTS = 4
 #: Problem sizes whose solvers are built at start-up (about 0.3 s for 6 joints): requests
 #: of 1-6 poses from a moving start (a via point more). They are built before the node
 #: subscribes: built on the planning thread, they held up a request sent at once (0.29 s).
+#: Their dense SQP is then compiled in the background where the solver cache lacks it.
 PREPARED_INTERVALS = range(3, 9)
 #: How long a replan service call waits for its plan, s.
 REPLAN_TIMEOUT = 60.0
@@ -326,6 +327,9 @@ class PlannerNode(Node):
         self._stopping = False
         self._worker = threading.Thread(target=self._work, name='planner', daemon=True)
         self._worker.start()
+        self._compiler = threading.Thread(target=self._compile_solvers, name='compiler',
+                                          daemon=True)
+        self._compiler.start()
         self.get_logger().info(
             f'ready: {len(self.settings.joint_names)} joints, mode {self.settings.mode.value}, '
             f'servo period {self.settings.servo_period:g} s')
@@ -789,13 +793,45 @@ class PlannerNode(Node):
         self.diagnostics_publisher.publish(array)
         self.status_publisher.publish(status)
 
+    def _compile_solvers(self):
+        """
+        Compile the dense SQP of the prepared sizes where the solver cache lacks it.
+
+        Once per machine (and casadi and package version): plans are the same before, only
+        slower, and each size's solves use its library as soon as it is written.
+        """
+        started = time.monotonic()
+        statuses = compile_solvers(
+            len(self.settings.joint_names), PREPARED_INTERVALS,
+            should_stop=lambda: self._stopping,
+            starting=lambda count: self.get_logger().info(
+                f'compiling the dense SQP for {count} intervals (once, in the background)'))
+        compiled = [count for count, status in statuses.items() if status == 'compiled']
+        failed = [count for count, status in statuses.items() if status == 'failed']
+        if compiled:
+            self.get_logger().info(
+                f'dense SQP compiled for {_counts(compiled)} intervals in '
+                f'{time.monotonic() - started:.1f} s, into the solver cache')
+        if failed and not self._stopping:
+            self.get_logger().warning(
+                f'dense SQP not compiled for {_counts(failed)} intervals (the reason is on '
+                'stderr): its solves stay interpreted, the same plans about 1.7x slower')
+
     def stop(self):
         with self._condition:
             self._stopping = True
             self._condition.notify()
         self._worker.join(timeout=5.0)
+        self._compiler.join(timeout=5.0)
         if self._state_reader is not None and not self._worker.is_alive():
             self._state_reader.close()
+
+
+def _counts(counts) -> str:
+    """Return interval counts as text: ``3-8`` or ``3, 5``."""
+    if list(counts) == list(range(counts[0], counts[-1] + 1)) and len(counts) > 1:
+        return f'{counts[0]}-{counts[-1]}'
+    return ', '.join(map(str, counts))
 
 
 def main(args=None):
