@@ -33,8 +33,8 @@ import numpy as np
 from . import thread_policy
 from .codec.cdr import decode_joint_trajectory
 from .config_files import config_path
-from .core.planner import (minimum_feasible_time, minimum_time_from, plan, prepare_solvers,
-                           proportional_intervals, scaled_feasible_time)
+from .core.planner import (compile_solvers, minimum_feasible_time, minimum_time_from, plan,
+                           prepare_solvers, proportional_intervals, scaled_feasible_time)
 from .core.problem import Limits, Mode, Problem
 from .core.problem_file import load_problem, read_yaml
 from .core.sampling import sampled_peaks
@@ -221,10 +221,14 @@ NODE_REQUESTS = Path(__file__).resolve().parent.parent / 'test' / 'data' / 'node
 REFERENCE_STARTS = 12
 #: A fixed-time request at this multiple of the reference's minimum T.
 FIXED_TIME_FACTOR = 1.02
-#: The node-request rows' formulations: the default, IPOPT in full space without the dense
-#: SQP in front, and reduced SLSQP.
-FORMULATIONS = {'default': SolverOptions(), 'full_space': SolverOptions(formulation='full_space'),
-                'reduced': REDUCED}
+#: The node-request rows' formulations: the default, the same with the dense SQP
+#: interpreted by casadi rather than compiled, IPOPT in full space without the dense SQP in
+#: front, and reduced SLSQP.
+FORMULATIONS = {'default': SolverOptions(), 'interpreted': SolverOptions(compiled=False),
+                'full_space': SolverOptions(formulation='full_space'), 'reduced': REDUCED}
+#: The dense SQP's sizes (intervals, of 6 joints) compiled before the bench runs: the node's
+#: own (its requests of 1-6 poses and the recorded ones).
+COMPILED_INTERVALS = range(3, 10)
 
 
 def reference_minimum_time(problem: Problem, seed: int = 0) -> np.ndarray:
@@ -730,12 +734,18 @@ def machine() -> dict:
             'numpy': np.__version__, 'scipy': scipy.__version__, 'casadi': casadi.__version__}
 
 
+def _interval_range(counts) -> str:
+    return f'{counts[0]}-{counts[-1]}' if counts else 'no'
+
+
 def benchmark_page(host: dict, sections) -> str:
     """Return the docs page of one run: the machine, then every table."""
     lines = ['# Benchmark', '',
              f'Written by `make bench` on {host["date"]}: {host["cpu"]}, {host["cores"]} '
              f'cores, Python {host["python"]}, numpy {host["numpy"]}, scipy '
-             f'{host["scipy"]}, casadi {host["casadi"]}; one BLAS thread. Times are medians '
+             f'{host["scipy"]}, casadi {host["casadi"]}; one BLAS thread; the dense SQP '
+             f'compiled for {_interval_range(host["dense_sqp_compiled"])} intervals of 6 '
+             'joints (interpreted beyond, and in the rows named so). Times are medians '
              'of repeated runs on a shared machine: read the ratios, not the absolute '
              'values. Every row runs its baseline side by side in the same process; '
              '`runs/bench.json` has every number.', '']
@@ -757,6 +767,12 @@ def main(argv=None):
     args = parser.parse_args(argv)
     thread_policy.apply()
     host = machine()
+    started = time.perf_counter()
+    statuses = compile_solvers(6, COMPILED_INTERVALS)
+    host['dense_sqp_compiled'] = [count for count, status in statuses.items()
+                                  if status != 'failed']
+    print(f"dense SQP compiled for {host['dense_sqp_compiled']} intervals "
+          f'({time.perf_counter() - started:.1f} s)', flush=True)
     data, tables = {'machine': host}, []
     for title, headers, rows, key, values in _sections(args):
         print(f'\n{title}\n{table(headers, rows)}', flush=True)
