@@ -145,6 +145,42 @@ def test_a_dense_answer_far_longer_than_a_failed_starts_iterate_is_solved_again(
     assert result.execution_time == pytest.approx(iterate.sum(), rel=0.05)
 
 
+@pytest.mark.parametrize('drift', [None, 0.5])
+def test_where_no_dense_start_gives_a_minimum_ipopt_starts_from_the_shortest_near_iterate(
+        recorded, monkeypatch, drift):
+    """Request 44: the half shape's iterate is at the other kind of minimum, 2 x longer."""
+    from jerk_planner.core import planner
+    from jerk_planner.core.constraints import limit_ratios
+    from jerk_planner.core.solvers.sqp import IntervalModel
+    problem = recorded[44]
+    model = IntervalModel(problem)
+    starts = planner._minimum_time_starts(model, lambda: None)
+    iterates = []
+    for name in planner.MIN_TIME_DENSE_STARTS:
+        found, iterate = planner._minimum_time_dense(model, starts[name](), SolverOptions())
+        assert found is None
+        iterates.append(iterate)
+    excess = [np.abs(limit_ratios(model.spline(h), problem.limits)).max() for h in iterates]
+    shortest = min(iterates, key=np.sum)
+    assert max(excess) < planner.SLOWER_BASIN_RATIO
+    ipopt_starts = []
+    in_full_space = planner._minimum_time_in_full_space
+    monkeypatch.setattr(planner, '_minimum_time_in_full_space',
+                        lambda model, start, *args: ipopt_starts.append(start)
+                        or in_full_space(model, start, *args))
+    if drift is not None:
+        monkeypatch.setattr(planner, 'ITERATE_DRIFT', drift)
+    result = plan(problem)
+    assert result.solver == 'full_space' and result.converged
+    assert np.array_equal(ipopt_starts[0], shortest)
+    if drift is None:
+        assert len(ipopt_starts) == 1
+        assert result.execution_time <= planner.ITERATE_DRIFT * shortest.sum()
+        assert iterates[int(np.argmin(excess))].sum() > 2 * result.execution_time
+    else:
+        assert len(ipopt_starts) > 1
+
+
 @pytest.mark.parametrize('index', [1, 5, 7])
 def test_a_fixed_time_near_its_minimum_is_solved_by_the_dense_sqp(recorded, index):
     """The proportional shape breaks the limits there; the minimum-time intervals start it."""

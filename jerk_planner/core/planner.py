@@ -48,9 +48,10 @@ from .objective import jerk_integral, jerk_integral_gradient
 from .problem import LIMIT_NAMES, Mode, Problem, ProblemError
 from .sampling import sample, sampled_peaks, Samples, within_limits
 from .solvers import dense_sqp, full_space, vertex
-from .solvers.policy import (MIN_TIME_DENSE_STARTS, MIN_TIME_STARTS, MIN_TIME_UNCAPPED_STARTS,
-                             minimum_time_first, minimum_time_iterations, SLOWER_BASIN,
-                             SLOWER_BASIN_RATIO, solvers)
+from .solvers.policy import (ITERATE_DRIFT, MIN_TIME_DENSE_STARTS, MIN_TIME_STARTS,
+                             MIN_TIME_UNCAPPED_STARTS, minimum_time_first,
+                             minimum_time_iterations, SLOWER_BASIN, SLOWER_BASIN_RATIO,
+                             solvers)
 from .solvers.sqp import IntervalModel, minimize_sqp, Preempted, SolverOptions, SqpResult
 from .spline import KnotSpline
 
@@ -776,11 +777,15 @@ def _solve_min_time(model, options):
     formulations = solvers(problem, options, 'min_time')
     if 'full_space' in formulations:
         starts = _minimum_time_starts(model, feasible)
+        cap = minimum_time_iterations(problem)
         if 'dense_sqp' in formulations:
-            found = _minimum_time_dense_starts(model, starts, options)
+            found, iterate = _minimum_time_dense_starts(model, starts, options)
             if found is not None:
                 return found
-        cap = minimum_time_iterations(problem)
+            if iterate is not None and not options.should_stop:
+                found = _minimum_time_in_full_space(model, iterate, options, cap)
+                if found is not None and found[0].sum() <= ITERATE_DRIFT * iterate.sum():
+                    return found
         # Each start under the policy's cap, then again under the options' own, before the
         # reduced solver.
         attempts = [(name, cap) for name in MIN_TIME_STARTS]
@@ -855,27 +860,29 @@ def _minimum_time_dense_starts(model, starts, options):
 
     Where an earlier start's last iterate, nearly feasible, is much shorter than the answer
     (:data:`.solvers.policy.SLOWER_BASIN`), the answer is likely the slower kind of local
-    minimum: IPOPT from that iterate replaces it if it finds a shorter T.
+    minimum: IPOPT from that iterate replaces it if it finds a shorter T. Where no start
+    gives one, the second value is the shortest last iterate that nearly meets every limit
+    (within :data:`.solvers.policy.SLOWER_BASIN_RATIO`), or None: IPOPT's first start.
     """
     iterates = []
     for name in MIN_TIME_DENSE_STARTS:
         if options.should_stop:
-            return None
+            return None, None
         found, iterate = _minimum_time_dense(model, starts[name](), options)
         if found is not None:
             break
         iterates.append(iterate)
-    else:
-        return None
-    for iterate in iterates:
-        ratios = limit_ratios(model.spline(iterate), model.problem.limits)
-        if (found[0].sum() > SLOWER_BASIN * iterate.sum()
-                and np.abs(ratios).max() < SLOWER_BASIN_RATIO and not options.should_stop):
+    near = [h for h in iterates if np.abs(limit_ratios(model.spline(h), model.problem.limits)
+                                          ).max() < SLOWER_BASIN_RATIO]
+    if found is None:
+        return None, min(near, key=np.sum, default=None)
+    for iterate in near:
+        if found[0].sum() > SLOWER_BASIN * iterate.sum() and not options.should_stop:
             faster = _minimum_time_in_full_space(model, iterate, options,
                                                  minimum_time_iterations(model.problem))
             if faster is not None and faster[0].sum() < found[0].sum():
-                return faster
-    return found
+                return faster, None
+    return found, None
 
 
 def _start_near_minimum_time(model, h0, options):
@@ -895,7 +902,7 @@ def _start_near_minimum_time(model, h0, options):
     starts = _minimum_time_starts(model, lambda: None)
     if not minimum_time_first(problem, starts['scaled']().sum()):
         return h0
-    found = _minimum_time_dense_starts(model, starts, options)
+    found, _ = _minimum_time_dense_starts(model, starts, options)
     if found is None or found[0].sum() > duration:
         return h0
     return found[0] * (duration / found[0].sum())

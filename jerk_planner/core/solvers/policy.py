@@ -27,7 +27,10 @@ fixed_time, a part of a long path (paper Eq. 11)  full_space, reduced unless IPO
 min_time, up to :data:`DENSE_MAX_INTERVALS`        dense_sqp from :data:`MIN_TIME_DENSE_STARTS`
                                                   (full_space from an earlier start's
                                                   iterate where the answer is
-                                                  :data:`SLOWER_BASIN` longer), then as below
+                                                  :data:`SLOWER_BASIN` longer); failing
+                                                  that, full_space from their shortest
+                                                  nearly feasible iterate
+                                                  (:data:`ITERATE_DRIFT`), then as below
 min_time                                          full_space from each of
                                                   :data:`MIN_TIME_STARTS` (at most
                                                   :data:`MIN_TIME_MAX_ITERATIONS` each),
@@ -74,6 +77,17 @@ MIN_TIME_DENSE_STARTS = ('half_short_first', 'half')
 #: 30 ms into the previous plan, 11 times, IPOPT's iterations 4371 rather than 4768.
 SLOWER_BASIN = 1.3
 SLOWER_BASIN_RATIO = 2.0
+#: Where no dense start gives a minimum time, IPOPT's first start is the shortest of their
+#: last iterates that meet every limit to :data:`SLOWER_BASIN_RATIO`: the SQP mostly ended
+#: crawling along its active rows at the optimum's T, a little beyond a limit. Its answer
+#: is kept unless it is over this many times as long as that iterate (IPOPT then left for
+#: another local minimum: 1.33 x the reference on one request); IPOPT's own starts follow.
+#: On 200 4-pose requests taking over 30 ms into the previous plan (41 where the SQP
+#: failed): IPOPT's iterations 4188 rather than 6225, p99 127 rather than 145 ms, the same
+#: 198 at the reference; on the 200 recorded requests, p99 56 rather than 76-90 ms, the
+#: same 196. The iterate with the fewest limit excess instead, 2.2 x the minimum on
+#: recorded request 44 (the other kind of minimum).
+ITERATE_DRIFT = 1.05
 #: Starts of IPOPT's minimum time, in order, until one is verified: the proportional shape
 #: (paper Eq. 20) scaled in time, a start that meets every limit (it converged in 4 of the
 #: 6 node requests where the scaled shape had not), uniform intervals (one recorded node
