@@ -193,6 +193,26 @@ def test_a_fixed_time_near_its_minimum_is_solved_by_the_dense_sqp(recorded, inde
     assert ipopt.feasible and result.objective <= ipopt.objective * (1 + 1e-6)
 
 
+@pytest.mark.parametrize('index', [2, 35])
+def test_a_fixed_time_near_its_minimum_starts_from_a_nearly_feasible_dense_iterate(
+        recorded, index):
+    """Neither dense start converges to the minimum time; the first one's iterate is close."""
+    from jerk_planner.core import planner
+    from jerk_planner.core.solvers.sqp import IntervalModel
+    problem = recorded[index]
+    model = IntervalModel(problem)
+    starts = planner._minimum_time_starts(model, lambda: None)
+    found, iterate = planner._minimum_time_dense(
+        model, starts[planner.MIN_TIME_DENSE_STARTS[0]](), SolverOptions())
+    assert found is None and planner._nearly_feasible(model, iterate)
+    duration = 1.02 * minimum_time_intervals(problem).sum()
+    fixed = dataclasses.replace(problem, mode=Mode.FIXED_TIME, execution_time=duration)
+    result = plan(fixed)
+    assert result.feasible and result.converged and result.solver == 'dense_sqp'
+    ipopt = plan(fixed, options=SolverOptions(formulation='full_space'))
+    assert ipopt.feasible and result.objective <= ipopt.objective * (1 + 1e-6)
+
+
 REFUSED = sorted((Path(__file__).parent / 'data' / 'refused_requests').glob('*.yaml'))
 
 

@@ -872,8 +872,7 @@ def _minimum_time_dense_starts(model, starts, options):
         if found is not None:
             break
         iterates.append(iterate)
-    near = [h for h in iterates if np.abs(limit_ratios(model.spline(h), model.problem.limits)
-                                          ).max() < SLOWER_BASIN_RATIO]
+    near = [h for h in iterates if _nearly_feasible(model, h)]
     if found is None:
         return None, min(near, key=np.sum, default=None)
     for iterate in near:
@@ -887,13 +886,17 @@ def _minimum_time_dense_starts(model, starts, options):
 
 def _start_near_minimum_time(model, h0, options):
     """
-    Return the fixed-time start: ``h0`` (s), or the minimum-time intervals stretched to T.
+    Return the fixed-time start: ``h0`` (s), or a dense minimum time stretched to T.
 
     ``h0`` is the proportional shape at T. Below the shape's time-scaling T (a moving start,
-    T near its minimum) it breaks the limits and the dense SQP often fails from it; the dense SQP's
-    minimum time, a few milliseconds, then starts it instead when it is no longer than T
-    (:func:`.solvers.policy.minimum_time_first`). On the recorded node requests at 1.02 x
-    their minimum T: the dense SQP solves 190 of 200 from it, 118 from the shape.
+    T near its minimum) it breaks the limits and the dense SQP often fails from it; the dense
+    SQP's minimum time, a few milliseconds, then starts it instead when it is no longer than
+    T (:func:`.solvers.policy.minimum_time_first`): from the first of its starts that gives
+    one or a nearly feasible last iterate (:func:`_nearly_feasible`), which is as good a
+    start. On the recorded node requests at 1.02 x their minimum T: the dense SQP solves 189
+    of 200 from it, 198 at the reference's objective, against 118 from the shape; with the
+    minimum time itself required (both starts, then IPOPT), 197 at the reference, one at
+    3.8 x its objective, p90 14 rather than 10 ms.
     """
     problem = model.problem
     duration = h0.sum()
@@ -902,10 +905,21 @@ def _start_near_minimum_time(model, h0, options):
     starts = _minimum_time_starts(model, lambda: None)
     if not minimum_time_first(problem, starts['scaled']().sum()):
         return h0
-    found, _ = _minimum_time_dense_starts(model, starts, options)
-    if found is None or found[0].sum() > duration:
-        return h0
-    return found[0] * (duration / found[0].sum())
+    for name in MIN_TIME_DENSE_STARTS:
+        if options.should_stop:
+            return h0
+        found, iterate = _minimum_time_dense(model, starts[name](), options)
+        fastest = found[0] if found is not None else (
+            iterate if _nearly_feasible(model, iterate) else None)
+        if fastest is not None:
+            return h0 if fastest.sum() > duration else fastest * (duration / fastest.sum())
+    return h0
+
+
+def _nearly_feasible(model, intervals) -> bool:
+    """Whether ``intervals`` meet every limit to :data:`.solvers.policy.SLOWER_BASIN_RATIO`."""
+    ratios = limit_ratios(model.spline(intervals), model.problem.limits)
+    return bool(np.abs(ratios).max() < SLOWER_BASIN_RATIO)
 
 
 def _minimum_time_dense(model, start, options):
