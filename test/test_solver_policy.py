@@ -106,3 +106,36 @@ def test_parts_between_smooth_via_points_start_at_their_nominal_times(monkeypatc
     solved = plan_request(settings, waypoints, cycle=settings.instruction_cycle)
     assert 'negligible_jerk' not in solved.solver.split('+')
     assert abs(result.objective - solved.objective) <= tolerance
+
+
+@pytest.mark.parametrize('span', [None, 1])
+def test_from_a_moving_start_the_first_part_spans_two_parts(monkeypatch, span):
+    """100 poses reversing a roll 30 ms into it: 4 gaps alone cannot take the start's motion."""
+    from jerk_planner.config_files import config_path
+    from jerk_planner.core import parts
+    from jerk_planner.core.node_requests import roll_poses
+    from jerk_planner.core.planner_settings import PlannerSettings
+    from jerk_planner.core.poses import ros_parameters
+    from jerk_planner.core.problem_file import read_yaml
+    from jerk_planner.core.request import MotionState, plan_request
+    settings = PlannerSettings.from_parameters(ros_parameters(read_yaml(
+        config_path('stewart_platform.yaml'))))
+    cycle = settings.instruction_cycle
+    running = plan_request(settings, roll_poses(settings.platform, 0.0, 2.0, 100), cycle=cycle)
+    start = MotionState.of_plan(running, 0.03)
+    solved = []
+    plan_part = parts.plan
+    monkeypatch.setattr(parts, 'plan', lambda problem, **kwargs: solved.append(
+        (problem.waypoints.shape[0], plan_part(problem, **kwargs))) or solved[-1][1])
+    if span is not None:
+        monkeypatch.setattr(parts, 'MOVING_START_PARTS', span)
+    result = plan_request(settings, roll_poses(settings.platform, 0.3, -2.0, 100),
+                          start=start, cycle=cycle)
+    assert result.feasible and result.converged
+    first_points, first = solved[0]
+    if span is None:
+        assert first_points == parts.MOVING_START_PARTS * settings.part_size + 1
+        assert first.feasible
+    else:
+        assert first_points == settings.part_size + 1 and not first.feasible
+        assert first.iterations > 60

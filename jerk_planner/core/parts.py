@@ -22,7 +22,10 @@ C2. Each part keeps its nominal duration, so the path keeps its timing at every 
 
 A part whose limits cannot hold in its nominal time absorbs the next part, and so on
 until it can; at the end of the path, it absorbs the parts before it instead. Only the
-junctions inside a merged part lose their timing.
+junctions inside a merged part lose their timing. From a moving start (a replan taking
+over a running plan) the first part spans two parts' gaps at once
+(:data:`MOVING_START_PARTS`): its first part alone mostly cannot take the start's motion
+in its nominal time, and IPOPT took 100-200 iterations to find it infeasible.
 
 The junction velocity and acceleration are the paper's Eq. 11-12 boundary conditions. As
 printed those are inconsistent (the middle line of Eq. 11 assigns v_n^1 for every part,
@@ -94,6 +97,15 @@ def _junction_states(problem, times):
     return velocity, acceleration
 
 
+#: How many parts' gaps the first part spans from a moving start. On 20 of the planner
+#: node's 100-pose roll requests in process, each taking over 30 ms into the previous
+#: plan at the 20 ms cycle, the first part of 4 gaps was infeasible in 12: IPOPT's
+#: iterations 864 rather than 2712 with 2 (p50 48 rather than 123 ms, max 88 rather than
+#: 324), 1881 rather than 4792 taking over at 0.12 s (19 of 20 infeasible); at T = 4 s,
+#: where all 20 were feasible, 2632 rather than 2577 (p50 83 rather than 64 ms).
+MOVING_START_PARTS = 2
+
+
 def plan_in_parts(problem: Problem, part_size: int, times=None,
                   options: SolverOptions = SolverOptions()) -> Plan:
     """
@@ -154,8 +166,9 @@ def plan_in_parts(problem: Problem, part_size: int, times=None,
     parts = []
     starts = []
     first_index = 0
+    first_span = 1 if problem.boundary.starts_at_rest else MOVING_START_PARTS
     while first_index < end:
-        last_index = first_index + 1
+        last_index = min(first_index + (first_span if first_index == 0 else 1), end)
         result = solve(first_index, last_index)
         while not result.feasible and last_index < end:
             last_index += 1

@@ -175,6 +175,10 @@ class Boundary:
         return not any(np.any(getattr(self, name)) for name in (
             'start_velocity', 'start_acceleration', 'end_velocity', 'end_acceleration'))
 
+    @property
+    def starts_at_rest(self) -> bool:
+        return not (np.any(self.start_velocity) or np.any(self.start_acceleration))
+
     def __repr__(self):
         return (f'Boundary(start_velocity={_array_repr(self.start_velocity)}, '
                 f'start_acceleration={_array_repr(self.start_acceleration)}, '
