@@ -45,7 +45,7 @@ def test_the_table_by_problem_class():
                              (SMALL, SolverOptions(formulation='reduced'))):
         assert solvers(problem, options) == ('reduced',)
     assert for_parts(auto).formulation == 'full_space'
-    assert not for_parts(auto).diagnose_infeasible and not for_parts(auto).check_infeasible
+    assert not for_parts(auto).diagnose_infeasible and not for_parts(auto).fall_back
 
 
 @pytest.mark.parametrize('problem, options, expected', [
@@ -84,6 +84,21 @@ def test_a_part_ipopt_finds_infeasible_is_not_checked_by_slsqp(monkeypatch):
     whole = plan(too_short, options=SolverOptions(formulation='full_space',
                                                   diagnose_infeasible=False))
     assert not whole.feasible and checks
+
+
+def test_a_part_ipopt_stops_at_its_cap_is_not_handed_to_slsqp(monkeypatch):
+    """SLSQP after IPOPT's cap once took 1.0 s on a node request's first part; it merges."""
+    from jerk_planner.core import planner
+    checks = []
+    solve = planner._solve_jerk_at_time
+    monkeypatch.setattr(planner, '_solve_jerk_at_time',
+                        lambda *args, **kwargs: checks.append(args) or solve(*args, **kwargs))
+    problem = smooth_problem(5, 1.2)
+    capped = replace(SolverOptions(), max_iterations=3)
+    part = plan(problem, options=for_parts(capped))
+    assert not part.converged and part.solver in ('full_space', 'start') and not checks
+    whole = plan(problem, options=replace(capped, formulation='full_space'))
+    assert checks and whole.solver == 'reduced'
 
 
 def test_parts_between_smooth_via_points_start_at_their_nominal_times(monkeypatch):

@@ -73,7 +73,7 @@ REPAIRED = 'kept on its active limit rows'
 #: rows never shows as a sample beyond the limit; verification is strict.
 SOLVER_MARGIN = 1e-7
 #: Up to this many intervals, IPOPT's verdict that a fixed T is locally infeasible is
-#: checked by the reduced SLSQP (``SolverOptions.check_infeasible``). The verdict is local:
+#: checked by the reduced SLSQP (unless ``SolverOptions.fall_back`` is off). The verdict is local:
 #: planning the paper's roll in parts of 4 gaps from the proportional shape (paper Eq. 20),
 #: IPOPT gave up on 8 of 52 parts that SLSQP then solved (and the merged parts that followed
 #: doubled the jerk integral, 2324 against 1327 m^2/s^5).
@@ -504,8 +504,8 @@ def _solve_in_casadi(model, h0, options, jerk_weight=1.0, time_weight=0.0):
 
     Returns the result, or None when the reduced SLSQP should run instead: IPOPT ended
     neither converged nor out of time, nor locally infeasible at a fixed T beyond
-    :data:`INFEASIBILITY_CHECK_MAX_INTERVALS` intervals or not to be checked
-    (``options.check_infeasible``).
+    :data:`INFEASIBILITY_CHECK_MAX_INTERVALS` intervals, and the options fall back
+    (``options.fall_back``; a part of a long path does not: it is merged instead).
     """
     problem = model.problem
     if time_weight == 0 and 'dense_sqp' in solvers(problem, options) and (
@@ -534,9 +534,9 @@ def _solve_in_casadi(model, h0, options, jerk_weight=1.0, time_weight=0.0):
         if again.converged and value(again.intervals) <= value(result.intervals):
             result = again
     if result.converged or result.message == full_space.STOPPED or options.should_stop or (
+            not options.fall_back) or (
             result.message == full_space.INFEASIBLE and time_weight == 0
-            and (problem.interval_count > INFEASIBILITY_CHECK_MAX_INTERVALS
-                 or not options.check_infeasible)):
+            and problem.interval_count > INFEASIBILITY_CHECK_MAX_INTERVALS):
         return result
     logger.info('full-space solve ended with %s; solving reduced', result.message)
     return None

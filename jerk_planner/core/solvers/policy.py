@@ -22,8 +22,8 @@ problem                                           solvers, in the order they are
 ================================================  =============================================
 fixed_time, up to :data:`DENSE_MAX_INTERVALS`      dense_sqp, full_space, reduced, start
 fixed_time, more intervals                        full_space, reduced, start
-fixed_time, a part of a long path (paper Eq. 11)  full_space, reduced unless IPOPT found the
-                                                  part infeasible, start (:func:`for_parts`)
+fixed_time, a part of a long path (paper Eq. 11)  full_space, start (:func:`for_parts`;
+                                                  a part that fails is merged)
 min_time, up to :data:`DENSE_MAX_INTERVALS`        dense_sqp from :data:`MIN_TIME_DENSE_STARTS`
                                                   (full_space from an earlier start's
                                                   iterate where the answer is
@@ -137,14 +137,16 @@ def for_parts(options: SolverOptions) -> SolverOptions:
     Return the options of one part of a long path.
 
     IPOPT in full space where ``'auto'`` would pick the dense SQP, no infeasibility
-    diagnosis, and IPOPT's verdict of a locally infeasible part trusted: a part that fails
-    is merged with the next one instead. On the paper's roll in parts of 4 (46 parts, from
-    their nominal times) SLSQP's check changed no part; on the planner node's 100-pose
-    requests at the 20 ms cycle (20 in process), where the first part from a reversing
-    start often is infeasible, it had cost 100-200 ms there: p50 125 rather than 193 ms,
-    p90 177 rather than 414, the same jerk integrals.
+    diagnosis, and no fallback: a part IPOPT does not solve (locally infeasible, or at its
+    iteration cap) is merged with the next one instead. On the paper's roll in parts of 4
+    (46 parts, from their nominal times) SLSQP's check of IPOPT's infeasible verdict
+    changed no part; on the planner node's 100-pose requests at the 20 ms cycle (20 in
+    process), where the first part from a reversing start often is infeasible, it had cost
+    100-200 ms there: p50 125 rather than 193 ms, p90 177 rather than 414, the same jerk
+    integrals. SLSQP after IPOPT's iteration cap took 1.0 s on one such request taking
+    over 80 ms into the previous plan (1.3 s in all), and failed too.
     """
-    options = replace(options, diagnose_infeasible=False, check_infeasible=False)
+    options = replace(options, diagnose_infeasible=False, fall_back=False)
     if options.formulation == 'auto' and full_space.available():
         options = replace(options, formulation='full_space')
     return options

@@ -87,14 +87,13 @@ class SolverOptions:
         A ``time.perf_counter()`` reading after which every SLSQP run stops at its latest
         iterate (and a run that starts later returns its start at once); the planner then
         verifies that iterate like any other, so a late answer is never an unverified one.
-    check_infeasible : bool
-        Whether IPOPT's verdict that a fixed T is locally infeasible is checked by SLSQP
-        (up to :data:`.planner.INFEASIBILITY_CHECK_MAX_INTERVALS` intervals); False: it is
-        trusted (a long path's part, merged with the next one instead).
     fall_back : bool
         Whether a solver that fails hands over to the next of the policy's table
-        (:mod:`.policy`); False: the first solver's verified iterate, or the start
-        intervals (a polish of intervals that already meet every limit).
+        (:mod:`.policy`), and IPOPT's verdict that a fixed T is locally infeasible is
+        checked by SLSQP (up to :data:`.planner.INFEASIBILITY_CHECK_MAX_INTERVALS`
+        intervals); False: the first solver's verified iterate, or the start intervals
+        (a polish of intervals that already meet every limit; a part of a long path,
+        merged with the next one instead).
     preempted : callable or None
         Returns True once the plan is no longer wanted (a newer request arrived): every
         solver stops at its next iteration, as past the deadline, and
@@ -118,7 +117,6 @@ class SolverOptions:
     finite_differences: bool = False
     activation_rounds: int = 8
     diagnose_infeasible: bool = True
-    check_infeasible: bool = True
     deadline: float | None = None
     formulation: str = 'auto'
     fall_back: bool = True
