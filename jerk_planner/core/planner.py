@@ -576,12 +576,12 @@ def compile_solvers(joint_count: int, interval_counts,
     """
     Compile the dense SQP of these sizes into the solver cache, unless it is there already.
 
-    Blocks while the C compiler runs (4-13 s a size of 3-9 intervals of 6 joints, once per
+    Blocks while the C compiler runs (2-13 s a size of 3-9 intervals of 6 joints, once per
     machine: :mod:`.solvers.compiled`); solves of a size then load its library, in this
     process or any other. ``should_stop``: polled while compiling, True ends at once;
     ``starting``: called with the interval count before each compilation. Returns each
-    size's status (``'cached'``, ``'compiled'`` or ``'failed'``), for the
-    sizes the dense SQP solves.
+    size's status (``'cached'``, ``'compiled'`` or ``'failed'``), for the sizes the dense
+    SQP solves.
     """
     if not full_space.available() or options.finite_differences or (
             options.formulation == 'reduced' or not options.compiled):
@@ -856,9 +856,9 @@ def _short_first(intervals, min_interval):
 
 def _minimum_time_dense_starts(model, starts, options):
     """
-    Return the dense SQP's minimum time from the first of its starts giving one, or None.
+    Return the dense SQP's minimum time (from the first start giving one) and IPOPT's start.
 
-    Where an earlier start's last iterate, nearly feasible, is much shorter than the answer
+    The minimum time is its intervals and result, or None. Where an earlier start's last iterate, nearly feasible, is much shorter than the answer
     (:data:`.solvers.policy.SLOWER_BASIN`), the answer is likely the slower kind of local
     minimum: IPOPT from that iterate replaces it if it finds a shorter T. Where no start
     gives one, the second value is the shortest last iterate that nearly meets every limit

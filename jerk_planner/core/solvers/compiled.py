@@ -21,7 +21,7 @@ the Hessian of their Lagrangian at each iteration), so that evaluating them was 
 time. casadi generates the same functions as C; compiled with the system C compiler
 (``$CC``, else ``cc``) at ``-O1`` they take 91 rather than 221 us an iteration on the 49
 recorded node requests of 7 intervals (``-O0``: 122 us; ``-O2`` no faster, 3x longer to
-compile). Compiling takes 4-13 s for 3-9 intervals of 6 joints, 53 s for 16.
+compile). Compiling takes 2-13 s for 3-9 intervals of 6 joints, 53 s for 16.
 
 The generated code does the same operations in the same order, and ``-ffp-contract=off``
 keeps the compiler from fusing a multiply and an add (as it does by default where the
