@@ -858,7 +858,8 @@ def _minimum_time_dense_starts(model, starts, options):
     """
     Return the dense SQP's minimum time (from the first start giving one) and IPOPT's start.
 
-    The minimum time is its intervals and result, or None. Where an earlier start's last iterate, nearly feasible, is much shorter than the answer
+    The minimum time is its intervals and result, or None. Where an earlier start's last
+    iterate, nearly feasible, is much shorter than the answer
     (:data:`.solvers.policy.SLOWER_BASIN`), the answer is likely the slower kind of local
     minimum: IPOPT from that iterate replaces it if it finds a shorter T. Where no start
     gives one, the second value is the shortest last iterate that nearly meets every limit
