@@ -230,7 +230,7 @@ def compile_solver(interval_count: int, joint_count: int, should_stop=None,
     """
     Compile the solver of one size into the cache unless it is there.
 
-    Blocks for the compilation (4-13 s for 3-9 intervals of 6 joints, 53 s for 16); every
+    Blocks for the compilation (2-13 s for 3-9 intervals of 6 joints, 53 s for 16); every
     later :func:`solve_dense` of the size, in any process, loads it. ``starting`` is called
     with the interval count before it compiles. Returns
     :func:`.compiled.compile_library`'s status.
