@@ -181,30 +181,23 @@ def test_where_no_dense_start_gives_a_minimum_ipopt_starts_from_the_shortest_nea
         assert len(ipopt_starts) > 1
 
 
-@pytest.mark.parametrize('index', [1, 5, 7])
-def test_a_fixed_time_near_its_minimum_is_solved_by_the_dense_sqp(recorded, index):
-    """The proportional shape breaks the limits there; the minimum-time intervals start it."""
-    problem = recorded[index]
-    duration = 1.02 * minimum_time_intervals(problem).sum()
-    fixed = dataclasses.replace(problem, mode=Mode.FIXED_TIME, execution_time=duration)
-    result = plan(fixed)
-    assert result.feasible and result.converged and result.solver == 'dense_sqp'
-    ipopt = plan(fixed, options=SolverOptions(formulation='full_space'))
-    assert ipopt.feasible and result.objective <= ipopt.objective * (1 + 1e-6)
+@pytest.mark.parametrize('index, from_iterate', [(1, False), (5, False), (7, False),
+                                                 (2, True), (35, True)])
+def test_a_fixed_time_near_its_minimum_is_solved_by_the_dense_sqp(recorded, index,
+                                                                 from_iterate):
+    """
+    The proportional shape breaks the limits there; a dense minimum time starts it.
 
-
-@pytest.mark.parametrize('index', [2, 35])
-def test_a_fixed_time_near_its_minimum_starts_from_a_nearly_feasible_dense_iterate(
-        recorded, index):
-    """Neither dense start converges to the minimum time; the first one's iterate is close."""
+    On requests 2 and 35 neither dense start converges to the minimum time; the first one's
+    last iterate, nearly feasible, is as good a start.
+    """
     from jerk_planner.core import planner
     from jerk_planner.core.solvers.sqp import IntervalModel
     problem = recorded[index]
     model = IntervalModel(problem)
-    starts = planner._minimum_time_starts(model, lambda: None)
-    found, iterate = planner._minimum_time_dense(
-        model, starts[planner.MIN_TIME_DENSE_STARTS[0]](), SolverOptions())
-    assert found is None and planner._nearly_feasible(model, iterate)
+    found, iterate = planner._minimum_time_dense(model, planner._minimum_time_starts(
+        model, lambda: None)[planner.MIN_TIME_DENSE_STARTS[0]](), SolverOptions())
+    assert (found is None) == from_iterate and planner._nearly_feasible(model, iterate)
     duration = 1.02 * minimum_time_intervals(problem).sum()
     fixed = dataclasses.replace(problem, mode=Mode.FIXED_TIME, execution_time=duration)
     result = plan(fixed)
