@@ -183,8 +183,8 @@ def test_where_no_dense_start_gives_a_minimum_ipopt_starts_from_the_shortest_nea
 
 @pytest.mark.parametrize('index, from_iterate', [(1, False), (5, False), (7, False),
                                                  (2, True), (35, True)])
-def test_a_fixed_time_near_its_minimum_is_solved_by_the_dense_sqp(recorded, index,
-                                                                 from_iterate):
+def test_a_fixed_time_near_its_minimum_is_solved_by_the_dense_sqp(
+        recorded, index, from_iterate):
     """
     The proportional shape breaks the limits there; a dense minimum time starts it.
 
