@@ -444,3 +444,39 @@ def test_the_node_answers_while_a_replan_is_planned(tmp_path):
         assert wait_until(lambda: answered.done() or replanned.done(), WAIT, spin)
         assert answered.done() and not replanned.done(), 'GetParameters waited for the replan'
         assert wait_until(replanned.done, WAIT, spin) and replanned.result().success
+
+
+def _processes_mentioning(text: str) -> list:
+    """Return the command lines of this machine's processes that contain ``text``."""
+    found = []
+    for entry in os.listdir('/proc'):
+        try:
+            with open(f'/proc/{entry}/cmdline', 'rb') as cmdline:
+                command = cmdline.read().replace(b'\0', b' ').decode(errors='replace')
+        except OSError:
+            continue
+        if text in command:
+            found.append(command)
+    return found
+
+
+def test_the_planner_compiles_in_the_background_and_stops_its_compiler_when_it_stops(
+        tmp_path, monkeypatch):
+    """A first start with an empty solver cache: it plans meanwhile, and leaves nothing."""
+    from geometry_msgs.msg import PoseArray
+    cache, scratch = tmp_path / 'solver_cache', tmp_path / 'tmp'
+    scratch.mkdir()
+    monkeypatch.setenv('JERK_PLANNER_CACHE', str(cache))
+    monkeypatch.setenv('TMPDIR', str(scratch))
+    with _graph(tmp_path, planner=NO_SERVO) as (node, spin, _):
+        assert wait_until(lambda: list(tmp_path.glob('planner_*.log')), WAIT, spin)
+        log = next(tmp_path.glob('planner_*.log'))
+        assert wait_until(lambda: 'compiling the dense SQP for 3 intervals' in log.read_text(),
+                          WAIT, spin), log.read_text()
+        publisher = node.create_publisher(PoseArray, '/jerk_planner/waypoints', 10)
+        messages, plans = _listen(node)
+        _publish_until_planned(spin, publisher, _roll_poses(np.linspace(0.5, 2.0, 4)), plans)
+        assert wait_until(lambda: 'compiling the dense SQP for 4 intervals' in log.read_text(),
+                          WAIT, spin), log.read_text()
+    assert [path.name.split('-')[0] for path in cache.iterdir()] == ['dense_sqp_3x6']
+    assert not any(scratch.iterdir()) and not _processes_mentioning(str(scratch))

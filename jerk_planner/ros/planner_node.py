@@ -808,11 +808,13 @@ class PlannerNode(Node):
                 f'compiling the dense SQP for {count} intervals (once, in the background)'))
         compiled = [count for count, status in statuses.items() if status == 'compiled']
         failed = [count for count, status in statuses.items() if status == 'failed']
+        if self._stopping:
+            return
         if compiled:
             self.get_logger().info(
                 f'dense SQP compiled for {_counts(compiled)} intervals in '
                 f'{time.monotonic() - started:.1f} s, into the solver cache')
-        if failed and not self._stopping:
+        if failed:
             self.get_logger().warning(
                 f'dense SQP not compiled for {_counts(failed)} intervals (the reason is on '
                 'stderr): its solves stay interpreted, the same plans about 1.7x slower')

@@ -129,9 +129,12 @@ def compile_library(solver, path: Path, should_stop=None) -> str:
         built = Path(scratch) / 'library.so'
         errors = Path(scratch) / 'errors.txt'
         with open(errors, 'w') as stderr:
+            # The compiler's own temporary files go to the scratch folder too, so that a
+            # compiler killed mid-way leaves none behind.
             process = subprocess.Popen(
                 [*nice, *command, *COMPILER_FLAGS, source, '-o', str(built), '-lm'],
-                stdout=subprocess.DEVNULL, stderr=stderr, start_new_session=True)
+                stdout=subprocess.DEVNULL, stderr=stderr, start_new_session=True,
+                env=dict(os.environ, TMPDIR=scratch))
             if not _finished(process, should_stop):
                 logger.info('compiling %s stopped', path.name)
                 return FAILED
