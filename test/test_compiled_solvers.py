@@ -15,8 +15,9 @@
 """The dense SQP compiled into the solver cache: the same plans, or none of it (#17)."""
 import dataclasses
 import logging
+import os
 from pathlib import Path
-import tempfile
+import subprocess
 
 from jerk_planner.core.planner import compile_solvers, plan, PlanStatus
 from jerk_planner.core.problem import Mode
@@ -79,13 +80,27 @@ def test_without_a_compiler_the_solver_stays_interpreted(empty_cache, monkeypatc
 
 
 def test_a_stopped_compilation_leaves_nothing_behind(empty_cache):
-    """The node stops its compiler when it shuts down: no library, no scratch directory."""
-    scratch = set(Path(tempfile.gettempdir()).glob('jerk_planner_compile_*'))
+    """The node stops its compiler when it shuts down: no library, no scratch folder."""
     polls = []
     status = dense_sqp.compile_solver(3, 2, should_stop=lambda: polls.append(1) or True)
     assert status == compiled.FAILED and polls
     assert not any(empty_cache.iterdir())
-    assert set(Path(tempfile.gettempdir()).glob('jerk_planner_compile_*')) == scratch
+
+
+def test_a_compilation_removes_what_killed_ones_left(empty_cache):
+    """A process killed while compiling (SIGKILL) leaves its scratch folder and copy."""
+    finished = subprocess.Popen(['true'])
+    finished.wait()
+    scratch = empty_cache / compiled.SCRATCH
+    dead, alive = scratch / f'{finished.pid}-left', scratch / f'{os.getpid()}-busy'
+    for folder in (dead, alive):
+        folder.mkdir(parents=True)
+        (folder / 'functions.c').write_text('')
+    copy = empty_cache / f'.dense_sqp_3x2-0.so.{finished.pid}{compiled.PARTIAL}'
+    copy.write_bytes(b'')
+    assert dense_sqp.compile_solver(3, 2) == compiled.COMPILED
+    assert not dead.exists() and not copy.exists()
+    assert [path.name for path in scratch.iterdir()] == [alive.name]
 
 
 def test_a_damaged_library_is_not_used(empty_cache, caplog):

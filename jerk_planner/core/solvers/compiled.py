@@ -36,6 +36,7 @@ or none, also while another process compiles the same one.
 """
 from __future__ import annotations
 
+import contextlib
 import functools
 import hashlib
 import logging
@@ -59,6 +60,9 @@ COMPILER_FLAGS = ('-O1', '-ffp-contract=off', '-fPIC', '-shared')
 NICENESS = 10
 #: How often a compilation checks whether it is still wanted, s.
 POLL_PERIOD = 0.1
+#: The cache's folder of the compilations in progress, one folder each, named by the
+#: compiling process's id; and the suffix of a library being copied in.
+SCRATCH, PARTIAL = '.scratch', '.partial'
 #: A library's status: it was in the cache, it has just been compiled, it could not be.
 CACHED, COMPILED, FAILED = 'cached', 'compiled', 'failed'
 
@@ -112,45 +116,85 @@ def compile_library(solver, path: Path, should_stop=None) -> str:
     or logs why it could not (no C compiler, a compiler error, a read-only cache,
     ``should_stop()`` became True: the compiler is then killed) and returns :data:`FAILED`.
     ``casadi.nlpsol(name, plugin, str(path), options)`` loads the solver from it.
+
+    The C source and the compiler's own temporary files are written to a scratch folder
+    in the cache (:data:`SCRATCH`), removed afterwards; a process killed meanwhile (the
+    planner node under SIGKILL) cannot remove its own, so each compilation first removes
+    those of processes that are gone.
     """
-    import casadi as ca
     command = compiler()
     if command is None:
         logger.warning('no C compiler (CC=%s): %s is not compiled',
                        os.environ.get('CC', 'cc'), path.name)
         return FAILED
+    try:
+        scratch = _scratch_folder(path.parent)
+    except OSError as error:
+        logger.warning('cannot write to the solver cache %s: %s', path.parent, error)
+        return FAILED
+    try:
+        return _compile(solver, command, path, scratch, should_stop)
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
+        with contextlib.suppress(OSError):
+            scratch.parent.rmdir()
+
+
+def _compile(solver, command, path: Path, scratch: Path, should_stop) -> str:
+    import casadi as ca
+    generator = ca.CodeGenerator('functions.c')
+    for function in [solver.oracle()] + [solver.get_function(name)
+                                         for name in solver.get_function()]:
+        generator.add(function)
+    source = generator.generate(str(scratch) + os.sep)
+    built, errors = scratch / 'library.so', scratch / 'errors.txt'
     nice = ['nice', '-n', str(NICENESS)] if shutil.which('nice') else []
-    with tempfile.TemporaryDirectory(prefix='jerk_planner_compile_') as scratch:
-        generator = ca.CodeGenerator('functions.c')
-        for function in [solver.oracle()] + [solver.get_function(name)
-                                             for name in solver.get_function()]:
-            generator.add(function)
-        source = generator.generate(scratch + os.sep)
-        built = Path(scratch) / 'library.so'
-        errors = Path(scratch) / 'errors.txt'
-        with open(errors, 'w') as stderr:
-            # The compiler's own temporary files go to the scratch folder too, so that a
-            # compiler killed mid-way leaves none behind.
-            process = subprocess.Popen(
-                [*nice, *command, *COMPILER_FLAGS, source, '-o', str(built), '-lm'],
-                stdout=subprocess.DEVNULL, stderr=stderr, start_new_session=True,
-                env=dict(os.environ, TMPDIR=scratch))
-            if not _finished(process, should_stop):
-                logger.info('compiling %s stopped', path.name)
-                return FAILED
-        if process.returncode != 0:
-            logger.warning('compiling %s failed (%s): %s', path.name, shlex.join(command),
-                           errors.read_text().strip()[-500:])
+    with open(errors, 'w') as stderr:
+        process = subprocess.Popen(
+            [*nice, *command, *COMPILER_FLAGS, source, '-o', str(built), '-lm'],
+            stdout=subprocess.DEVNULL, stderr=stderr, start_new_session=True,
+            env=dict(os.environ, TMPDIR=str(scratch)))
+        if not _finished(process, should_stop):
+            logger.info('compiling %s stopped', path.name)
             return FAILED
-        partial = path.with_name(f'.{path.name}.{os.getpid()}.partial')
-        try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            shutil.copyfile(built, partial)
-            os.replace(partial, path)
-        except OSError as error:
-            logger.warning('cannot write %s to the solver cache: %s', path.name, error)
-            return FAILED
+    if process.returncode != 0:
+        logger.warning('compiling %s failed (%s): %s', path.name, shlex.join(command),
+                       errors.read_text().strip()[-500:])
+        return FAILED
+    partial = path.with_name(f'.{path.name}.{os.getpid()}{PARTIAL}')
+    try:
+        shutil.copyfile(built, partial)
+        os.replace(partial, path)
+    except OSError as error:
+        logger.warning('cannot write %s to the solver cache: %s', path.name, error)
+        return FAILED
     return COMPILED
+
+
+def _scratch_folder(cache: Path) -> Path:
+    """Return a new scratch folder in ``cache``, after removing those of dead processes."""
+    parent = cache / SCRATCH
+    parent.mkdir(parents=True, exist_ok=True)
+    for folder in parent.iterdir():
+        owner = folder.name.split('-', 1)[0]
+        if owner.isdigit() and not _alive(int(owner)):
+            shutil.rmtree(folder, ignore_errors=True)
+    for partial in cache.glob(f'.*{PARTIAL}'):
+        owner = partial.name[:-len(PARTIAL)].rsplit('.', 1)[-1]
+        if owner.isdigit() and not _alive(int(owner)):
+            with contextlib.suppress(OSError):
+                partial.unlink()
+    return Path(tempfile.mkdtemp(prefix=f'{os.getpid()}-', dir=parent))
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 def _finished(process: subprocess.Popen, should_stop) -> bool:
