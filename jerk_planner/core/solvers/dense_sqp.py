@@ -131,7 +131,7 @@ def _solver(interval_count: int, joint_count: int, max_iterations: int, toleranc
 
     A library compiled by :func:`compile_solver` (in this process or another) is loaded at
     the first solve that finds it; until then, and with ``use_compiled`` False, the solver
-    is the one casadi interprets (:func:`_interpreted`), with the same results.
+    is the one casadi interprets (:data:`_interpreted`), with the same results.
     """
     key = (interval_count, joint_count, max_iterations, tolerance)
     if use_compiled:
@@ -176,11 +176,9 @@ def _options(max_iterations: int, tolerance: float) -> dict:
             'show_eval_warnings': False}
 
 
-@functools.lru_cache(maxsize=32)
-def _interpreted(interval_count: int, joint_count: int, max_iterations: int,
-                 tolerance: float):
+def _build(interval_count: int, joint_count: int, max_iterations: int, tolerance: float):
     """
-    Build the SQP solver for one problem size, once: the problem's data come as parameters.
+    Build the SQP solver for one problem size: the problem's data come as parameters.
 
     Parameters p: the via points (column-major), start and end velocity and acceleration,
     the velocity, acceleration and jerk limits (N each), and the weights of the jerk
@@ -214,12 +212,17 @@ def _interpreted(interval_count: int, joint_count: int, max_iterations: int,
     return ca.nlpsol(SOLVER, 'sqpmethod', nlp, _options(max_iterations, tolerance))
 
 
+#: The interpreted solver of each size and options, built once.
+_interpreted = functools.lru_cache(maxsize=32)(_build)
+
+
 def prepare(interval_count: int, joint_count: int, max_iterations: int = MAX_ITERATIONS,
             tolerance: float = 1e-10, use_compiled: bool = True):
     """
     Build (or load) the solver of one size now, for the first :func:`solve_dense` of it.
 
-    The interpreted one is built too, for the code generation of :func:`compile_solver`.
+    The interpreted one is built too: the solver wherever a library is missing or does not
+    load.
     """
     _interpreted(interval_count, joint_count, max_iterations, tolerance)
     _solver(interval_count, joint_count, max_iterations, tolerance, use_compiled)
@@ -232,8 +235,9 @@ def compile_solver(interval_count: int, joint_count: int, should_stop=None,
 
     Blocks for the compilation (2-13 s for 3-9 intervals of 6 joints, 53 s for 16); every
     later :func:`solve_dense` of the size, in any process, loads it. ``starting`` is called
-    with the interval count before it compiles. Returns
-    :func:`.compiled.compile_library`'s status.
+    with the interval count before it compiles. The code is generated from a solver of its
+    own, not the one solves of the size use (the node compiles on a thread of its own).
+    Returns :func:`.compiled.compile_library`'s status.
     """
     path = _library(interval_count, joint_count)
     if path.exists():
@@ -241,7 +245,7 @@ def compile_solver(interval_count: int, joint_count: int, should_stop=None,
     if starting is not None:
         starting(interval_count)
     return compiled.compile_library(
-        _interpreted(interval_count, joint_count, MAX_ITERATIONS, 1e-10), path, should_stop)
+        _build(interval_count, joint_count, MAX_ITERATIONS, 1e-10), path, should_stop)
 
 
 def forget_solvers():
