@@ -40,7 +40,7 @@ from .core.problem_file import load_problem, read_yaml
 from .core.sampling import sampled_peaks
 from .core.solvers import full_space
 from .core.solvers.sqp import SolverOptions
-from .tables import markdown_table, table
+from .tables import count_range, markdown_table, table
 
 
 #: The reduced formulation (SLSQP over h with exact gradients), run beside the default.
@@ -734,17 +734,13 @@ def machine() -> dict:
             'numpy': np.__version__, 'scipy': scipy.__version__, 'casadi': casadi.__version__}
 
 
-def _interval_range(counts) -> str:
-    return f'{counts[0]}-{counts[-1]}' if counts else 'no'
-
-
 def benchmark_page(host: dict, sections) -> str:
     """Return the docs page of one run: the machine, then every table."""
     lines = ['# Benchmark', '',
              f'Written by `make bench` on {host["date"]}: {host["cpu"]}, {host["cores"]} '
              f'cores, Python {host["python"]}, numpy {host["numpy"]}, scipy '
              f'{host["scipy"]}, casadi {host["casadi"]}; one BLAS thread; the dense SQP '
-             f'compiled for {_interval_range(host["dense_sqp_compiled"])} intervals of 6 '
+             f'compiled for {count_range(host["dense_sqp_compiled"])} intervals of 6 '
              'joints (interpreted beyond, and in the rows named so). Times are medians '
              'of repeated runs on a shared machine: read the ratios, not the absolute '
              'values. Every row runs its baseline side by side in the same process; '

@@ -36,3 +36,11 @@ def markdown_table(headers, rows) -> str:
     def line(cells):
         return '| ' + ' | '.join(_cell(c).replace('|', '\\|') for c in cells) + ' |'
     return '\n'.join([line(headers), '|' + '---|' * len(headers)] + [line(r) for r in rows])
+
+
+def count_range(counts) -> str:
+    """Return counts as text: ``3-8`` for consecutive ones, else ``3, 5``; ``none`` if empty."""
+    counts = list(counts)
+    if len(counts) > 1 and counts == list(range(counts[0], counts[-1] + 1)):
+        return f'{counts[0]}-{counts[-1]}'
+    return ', '.join(map(str, counts)) or 'none'

@@ -123,7 +123,7 @@ def test_prepared_solvers_are_the_ones_a_plan_then_uses(compiled, tmp_path, monk
         assert compile_solvers(problem.joint_count, [count]) == {count: compiled_module.COMPILED}
     prepare_solvers(problem.joint_count, [problem.interval_count])
     built = _built_solvers()
-    assert built[0] == 1 and len(built[1]) == compiled and built[2] == 1
+    assert built[0] == (not compiled) and len(built[1]) == compiled and built[2] == 1
     assert plan(problem).status is PlanStatus.OK
     assert _built_solvers() == built
     dense_sqp.forget_solvers()

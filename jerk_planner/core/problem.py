@@ -172,8 +172,8 @@ class Boundary:
 
     @property
     def is_at_rest(self) -> bool:
-        return not any(np.any(getattr(self, name)) for name in (
-            'start_velocity', 'start_acceleration', 'end_velocity', 'end_acceleration'))
+        return self.starts_at_rest and not (np.any(self.end_velocity)
+                                            or np.any(self.end_acceleration))
 
     @property
     def starts_at_rest(self) -> bool:

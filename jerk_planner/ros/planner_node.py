@@ -66,6 +66,7 @@ from ..core.solvers.sqp import Preempted, SolverOptions
 from ..core.stewart import check_reachable, KinematicsError
 from ..core.streaming import (horizon_problem, keeps_catching_up, newest_time, plan_horizon,
                               STREAM_OPTIONS, with_stop)
+from ..tables import count_range
 
 LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                      reliability=ReliabilityPolicy.RELIABLE,
@@ -79,9 +80,10 @@ TRAJECTORY_QOS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
                             reliability=ReliabilityPolicy.RELIABLE,
                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
 MAX_PLANNING_ATTEMPTS = 4
-#: Problem sizes whose solvers are built at start-up (about 0.3 s for 6 joints): requests
-#: of 1-6 poses from a moving start (a via point more). They are built before the node
-#: subscribes: built on the planning thread, they held up a request sent at once (0.29 s).
+#: Problem sizes whose solvers are built at start-up (6 joints: 0.13 s with the dense SQP's
+#: libraries in the solver cache, 0.3-0.4 s without): requests of 1-6 poses from a moving
+#: start (a via point more). They are built before the node subscribes: built on the
+#: planning thread, they held up a request sent at once (0.29 s).
 #: Their dense SQP is then compiled in the background where the solver cache lacks it.
 PREPARED_INTERVALS = range(3, 9)
 #: How long a replan service call waits for its plan, s.
@@ -812,11 +814,11 @@ class PlannerNode(Node):
             return
         if compiled:
             self.get_logger().info(
-                f'dense SQP compiled for {_counts(compiled)} intervals in '
+                f'dense SQP compiled for {count_range(compiled)} intervals in '
                 f'{time.monotonic() - started:.1f} s, into the solver cache')
         if failed:
             self.get_logger().warning(
-                f'dense SQP not compiled for {_counts(failed)} intervals (the reason is on '
+                f'dense SQP not compiled for {count_range(failed)} intervals (the reason is on '
                 'stderr): its solves stay interpreted, the same plans about 1.7x slower')
 
     def stop(self):
@@ -827,13 +829,6 @@ class PlannerNode(Node):
         self._compiler.join(timeout=5.0)
         if self._state_reader is not None and not self._worker.is_alive():
             self._state_reader.close()
-
-
-def _counts(counts) -> str:
-    """Return interval counts as text: ``3-8`` or ``3, 5``."""
-    if list(counts) == list(range(counts[0], counts[-1] + 1)) and len(counts) > 1:
-        return f'{counts[0]}-{counts[-1]}'
-    return ', '.join(map(str, counts))
 
 
 def main(args=None):

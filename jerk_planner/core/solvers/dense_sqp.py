@@ -218,13 +218,7 @@ _interpreted = functools.lru_cache(maxsize=32)(_build)
 
 def prepare(interval_count: int, joint_count: int, max_iterations: int = MAX_ITERATIONS,
             tolerance: float = 1e-10, use_compiled: bool = True):
-    """
-    Build (or load) the solver of one size now, for the first :func:`solve_dense` of it.
-
-    The interpreted one is built too: the solver wherever a library is missing or does not
-    load.
-    """
-    _interpreted(interval_count, joint_count, max_iterations, tolerance)
+    """Load (or, where no library loads, build) one size's solver before its first solve."""
     _solver(interval_count, joint_count, max_iterations, tolerance, use_compiled)
 
 
