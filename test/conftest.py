@@ -33,6 +33,21 @@ os.environ.setdefault('JERK_PLANNER_CACHE', os.path.join(os.getcwd(), 'runs', 's
 os.environ.setdefault('FASTRTPS_DEFAULT_PROFILES_FILE', str(config_path('fastdds_localhost.xml')))
 
 
+@pytest.fixture(scope='session', autouse=True)
+def compiled_node_solvers():
+    """
+    Compile the planner node's dense SQP sizes before any test (once per checkout).
+
+    Otherwise, on a machine's first run, the nodes the tests start compile them in the
+    background, and tests that time the node's solves against its lead share the cores
+    with the compiler (one such test failed that way). The first start itself is tested on
+    an empty cache of its own (test_ros_conventions).
+    """
+    from jerk_planner.core.planner import compile_solvers
+    from jerk_planner.ros.planner_node import PREPARED_INTERVALS
+    compile_solvers(6, PREPARED_INTERVALS)
+
+
 @pytest.fixture(scope='session')
 def case_a():
     return load_problem(config_path('gasparetto_6dof.yaml'))
