@@ -546,7 +546,10 @@ def test_restarted_planner_starts_from_where_the_servo_holds(nodes):
     received, refused = _kill_and_restart_planner(nodes, 'planner_restarted.log')
     target = held + 0.004
     plans = len(client.plans)
-    plan = _send(nodes, client.joints, joint_request(names, target[None, :], 1.0), plans)
+    _send(nodes, client.joints, joint_request(names, target[None, :], 1.0), plans)
+    # The new planner's first plan: a request sent twice (its acknowledgement lost before
+    # the new planner's diagnostics were discovered) is planned again from the first plan.
+    plan = client.plans[plans]
     np.testing.assert_allclose(plan.points[0].positions, held, atol=1e-6)
     np.testing.assert_allclose(plan.points[-1].positions, target, atol=1e-12)
     client.wait(lambda: int(client.servo.get('trajectories_received', 0)) > received, WAIT,
@@ -560,18 +563,25 @@ def test_planner_restarted_mid_motion_takes_over_from_the_servos_command(nodes):
     client = nodes.client
     names = [f'leg_{i}' for i in range(1, 7)]
     held = _settled(nodes)
-    old = _send(nodes, client.joints, joint_request(names, (held + 0.03)[None, :], 20.0),
-                len(client.plans))
-    old_stamp = old.header.stamp.sec * 10**9 + old.header.stamp.nanosec
+    first = _send(nodes, client.joints, joint_request(names, (held + 0.03)[None, :], 20.0),
+                  len(client.plans))
+    first_stamp = first.header.stamp.sec * 10**9 + first.header.stamp.nanosec
     clock = client.node.get_clock()
-    client.wait(lambda: clock.now().nanoseconds > old_stamp + 500_000_000, WAIT,
+    client.wait(lambda: clock.now().nanoseconds > first_stamp + 500_000_000, WAIT,
                 'the motion to be under way')
     received, refused = _kill_and_restart_planner(nodes, 'planner_restarted_moving.log')
-    plan = _send(nodes, client.joints, joint_request(names, (held - 0.01)[None, :], 3.0),
-                 len(client.plans))
+    # Where a request was sent twice (no acknowledgement within 2 s: under load, or lost
+    # before the new planner's diagnostics were discovered), it is planned twice, the
+    # second plan taking over from the first: the old plan is the last one of the killed
+    # planner, and the new plan the first of the new planner.
+    plans = len(client.plans)
+    old = client.plans[-1]
+    old_stamp = old.header.stamp.sec * 10**9 + old.header.stamp.nanosec
+    _send(nodes, client.joints, joint_request(names, (held - 0.01)[None, :], 3.0), plans)
+    plan = client.plans[plans]
     offset = plan.header.stamp.sec * 10**9 + plan.header.stamp.nanosec - old_stamp
     index = offset // 1_000_000
-    assert offset % 1_000_000 == 0 and 500 < index < len(old.points) - 1
+    assert offset % 1_000_000 == 0 and 0 < index < len(old.points) - 1
     before, after = _points(old), _points(plan)
     assert np.abs(before[1][index]).max() > 1e-4
     for k in range(3):
