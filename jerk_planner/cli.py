@@ -54,8 +54,9 @@ def _write_csv(plan, path):
 def _print_plan(plan):
     print(plan.message)
     print(f'status {plan.status.value}, T = {plan.execution_time:.6g} s, '
-          f'objective {plan.objective:.6g}, {plan.iterations} iterations of {plan.solver} '
-          f'({"converged" if plan.converged else "not converged"}), '
+          f'objective {plan.objective:.6g}, from {plan.solver} '
+          f'({"converged" if plan.converged else "not converged"}) after '
+          f'{plan.iterations} solver iterations in all, '
           f'{plan.solve_time_s * 1e3:.1f} ms')
     print('intervals [s]: ' + ', '.join(f'{h:.6g}' for h in plan.intervals))
     rows = []

@@ -77,9 +77,14 @@ def test_the_dense_sqp_reaches_the_objective_of_slsqp_and_ipopt(point_count, tim
 
 
 def test_the_paper_case_a_converges_in_a_few_iterations():
-    """Exact second derivatives: 6-7 SQP iterations where IPOPT takes 13."""
+    """
+    Exact second derivatives: 6-7 SQP iterations where IPOPT takes 13.
+
+    From the proportional shape: by default, T = 9.1 s being near its minimum (8.92 s), a
+    dense minimum time starts the solve, and the plan counts its iterations too.
+    """
     problem = load_problem(config_path('gasparetto_6dof.yaml'))
-    result = plan(problem)
+    result = plan(problem, initial_intervals=proportional_intervals(problem, 9.1))
     assert result.status is PlanStatus.OK and result.iterations <= 10
     assert result.objective == pytest.approx(plan(problem, options=FULL_SPACE).objective,
                                              rel=1e-9)

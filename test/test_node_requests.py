@@ -206,6 +206,34 @@ def test_a_fixed_time_near_its_minimum_is_solved_by_the_dense_sqp(
     assert ipopt.feasible and result.objective <= ipopt.objective * (1 + 1e-6)
 
 
+
+@pytest.mark.parametrize('index, mode', [(44, Mode.MIN_TIME), (2, Mode.FIXED_TIME),
+                                         (3, Mode.FIXED_TIME)])
+def test_a_plans_iterations_are_those_of_every_solve_it_ran(recorded, monkeypatch, index,
+                                                            mode):
+    """
+    Request 44's minimum time: both dense starts fail, then IPOPT, then the servo grid.
+
+    At a fixed T near the minimum the dense minimum time is the start of the fixed solve.
+    """
+    from jerk_planner.core import planner
+    from jerk_planner.core.solvers import dense_sqp, full_space
+    problem = recorded[index]
+    if mode is Mode.FIXED_TIME:
+        duration = 1.02 * minimum_time_intervals(problem).sum()
+        problem = dataclasses.replace(problem, mode=mode, execution_time=duration)
+    solves = []
+    for module, name in ((dense_sqp, 'solve_dense'), (full_space, 'solve_full_space'),
+                         (planner, 'minimize_sqp')):
+        def counted(*args, solve=getattr(module, name), **kwargs):
+            result = solve(*args, **kwargs)
+            solves.append(max(result.iterations, 0))
+            return result
+        monkeypatch.setattr(module, name, counted)
+    result = plan(problem)
+    assert len(solves) >= 2 and result.iterations == sum(solves) > solves[-1]
+
+
 REFUSED = sorted((Path(__file__).parent / 'data' / 'refused_requests').glob('*.yaml'))
 
 

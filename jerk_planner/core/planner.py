@@ -120,7 +120,8 @@ class Plan:
     samples : Samples
         The trajectory at the servo period, computed once when the plan was verified.
     iterations : int
-        SQP iterations over all phases.
+        Solver iterations of every solve the plan ran (every phase, start and fallback;
+        for a path in parts, summed over the parts).
     solve_time_s : float
         Wall time of :func:`plan`.
     message : str
@@ -340,7 +341,7 @@ def _solve_with_active_rows(rows: _LimitRows, solve, y0, options):
     rows.activate(y0)
     iterations = 0
     for _ in range(options.activation_rounds):
-        result = solve(y0, rows.inequality())
+        result = rows.model.counted(solve(y0, rows.inequality()))
         iterations += result.iterations
         if not rows.violated(result.x) or not rows.activate(result.x):
             break
@@ -510,20 +511,20 @@ def _solve_in_casadi(model, h0, options, jerk_weight=1.0, time_weight=0.0):
     problem = model.problem
     if time_weight == 0 and 'dense_sqp' in solvers(problem, options) and (
             not options.should_stop):
-        dense = dense_sqp.solve_dense(problem, model.spline(h0), SOLVER_MARGIN,
-                                      max_iterations=min(options.max_iterations,
-                                                         dense_sqp.MAX_ITERATIONS),
-                                      use_compiled=options.compiled)
+        dense = model.counted(dense_sqp.solve_dense(
+            problem, model.spline(h0), SOLVER_MARGIN,
+            max_iterations=min(options.max_iterations, dense_sqp.MAX_ITERATIONS),
+            use_compiled=options.compiled))
         if (dense.converged and _exactly_feasible(model.spline(dense.intervals), problem)) or (
                 not options.fall_back):
             return dense
         logger.info('dense SQP ended with %s; solving in full space', dense.message)
 
     def solve(intervals):
-        return full_space.solve_full_space(
+        return model.counted(full_space.solve_full_space(
             problem, model.spline(intervals), SOLVER_MARGIN, jerk_weight, time_weight,
             max_iterations=options.max_iterations,
-            should_stop=lambda: options.should_stop)
+            should_stop=lambda: options.should_stop))
 
     def value(intervals):
         return jerk_weight * jerk_integral(model.spline(intervals)) + time_weight * intervals.sum()
@@ -933,10 +934,10 @@ def _minimum_time_dense(model, start, options):
     (:mod:`.solvers.vertex`); its result says so.
     """
     problem = model.problem
-    result = dense_sqp.solve_dense(
+    result = model.counted(dense_sqp.solve_dense(
         problem, model.spline(np.maximum(start, problem.min_interval)), SOLVER_MARGIN,
         max_iterations=min(options.max_iterations, dense_sqp.MAX_ITERATIONS),
-        jerk_weight=0.0, time_weight=1.0, use_compiled=options.compiled)
+        jerk_weight=0.0, time_weight=1.0, use_compiled=options.compiled))
     intervals = result.intervals
     if not result.converged:
         intervals = vertex.onto_active_rows(model, result.intervals, SOLVER_MARGIN)
@@ -1107,10 +1108,9 @@ def _finish(problem, spline, status, iterations, started, message, detail='',
     return plan
 
 
-def _infeasible_fixed_time(model, duration, h0, iterations, started, options):
+def _infeasible_fixed_time(model, duration, h0, started, options):
     problem = model.problem
     minimax = _solve_minimax_ratio(model, duration, h0, options)
-    iterations += minimax.iterations
     h = minimax.x[:-1] * duration
     h *= duration / h.sum()
     # SLSQP far from any feasible point can end worse than it started (a 10-point case at
@@ -1122,20 +1122,19 @@ def _infeasible_fixed_time(model, duration, h0, iterations, started, options):
     limit, joint, ratio = ratios.worst()
     if ratio <= 1 - 1e-9 and _anchoring_holds(problem, h):
         retry = _solve_jerk_at_time(model, duration, h, options)
-        iterations += retry.iterations
         candidate = model.spline(retry.x * duration)
         if _exactly_feasible(candidate, problem):
             peaks = exact_peaks(candidate, problem.limits)
-            return _finish(problem, candidate, PlanStatus.OK, iterations, started,
+            return _finish(problem, candidate, PlanStatus.OK, model.iterations, started,
                            f'fixed_time T={duration:g} s, {_describe_peaks(peaks)}',
                            **_provenance(retry))
-        return _finish(problem, spline, PlanStatus.OK, iterations, started,
+        return _finish(problem, spline, PlanStatus.OK, model.iterations, started,
                        f'fixed_time T={duration:g} s (least-peak intervals), '
                        f'{_describe_peaks(ratios)}', solver=minimax.solver, converged=False,
                        detail='the jerk optimum was not found, these are the least-peak '
                               'intervals')
     if not _is_anchored(problem):
-        fastest = minimum_time_intervals(problem, options)
+        fastest, _ = _solve_min_time(model, options)
         t_min = None if fastest is None else float(fastest.sum())
         minimum = 'minimum feasible T = ' + ('unknown' if t_min is None else f'{t_min:.6g} s')
         if t_min is not None and t_min <= duration:
@@ -1143,13 +1142,14 @@ def _infeasible_fixed_time(model, duration, h0, iterations, started, options):
             # iteration had read "cannot be met ... minimum feasible T = 8.92 s" at 9.1 s).
             stretched = model.spline(fastest * (duration / t_min))
             if _exactly_feasible(stretched, problem):
-                return _finish(problem, stretched, PlanStatus.OK, iterations, started,
+                return _finish(problem, stretched, PlanStatus.OK, model.iterations, started,
                                f'fixed_time T={duration:g} s (the minimum-time intervals '
                                f'stretched to T), '
                                f'{_describe_peaks(exact_peaks(stretched, problem.limits))}',
                                solver=minimax.solver, converged=False,
                                detail='the solver stopped before it found the jerk optimum')
-            return _finish(problem, spline, PlanStatus.NOT_CONVERGED, iterations, started,
+            return _finish(problem, spline, PlanStatus.NOT_CONVERGED, model.iterations,
+                           started,
                            f'not converged at T={duration:g} s: no intervals meeting every '
                            f'limit were found (the least peak found is {ratio:.3f} x the '
                            f'{limit} limit of {problem.joint_names[joint]}), though T = '
@@ -1171,7 +1171,7 @@ def _infeasible_fixed_time(model, duration, h0, iterations, started, options):
     message = (f'infeasible at T={duration:g} s: the {limit} limit of '
                f'{problem.joint_names[joint]} cannot be met, the least peak found is '
                f'{ratio:.3f} x the limit ({peak:.6g} > {limit_value:.6g}); {minimum}')
-    return _finish(problem, spline, PlanStatus.INFEASIBLE, iterations, started, message,
+    return _finish(problem, spline, PlanStatus.INFEASIBLE, model.iterations, started, message,
                    min_feasible_time=t_min, best_ratio=ratio, solver=minimax.solver,
                    converged=bool(minimax.converged))
 
@@ -1250,7 +1250,7 @@ def _plan(problem: Problem, initial_intervals, options: SolverOptions) -> Plan:
         h0 *= duration / h0.sum()
         start = model.spline(h0)
         if _negligible_jerk(start, problem):
-            return _finish(problem, start, PlanStatus.OK, 0, started,
+            return _finish(problem, start, PlanStatus.OK, model.iterations, started,
                            f'fixed_time T={duration:g} s at the start intervals, whose jerk '
                            f'integral {jerk_integral(start):.3g} is negligible, '
                            f'{_describe_peaks(exact_peaks(start, problem.limits))}',
@@ -1263,18 +1263,17 @@ def _plan(problem: Problem, initial_intervals, options: SolverOptions) -> Plan:
         provenance = _provenance(result, usable)
         spline = model.spline(h)
         if _exactly_feasible(spline, problem):
-            return _finish(problem, spline, PlanStatus.OK, result.iterations, started,
+            return _finish(problem, spline, PlanStatus.OK, model.iterations, started,
                            f'fixed_time T={duration:g} s, '
                            f'{_describe_peaks(exact_peaks(spline, problem.limits))}',
                            **provenance)
         if not options.diagnose_infeasible:
             limit, joint, ratio = exact_peaks(spline, problem.limits).worst()
-            return _finish(problem, spline, PlanStatus.INFEASIBLE, result.iterations, started,
+            return _finish(problem, spline, PlanStatus.INFEASIBLE, model.iterations, started,
                            f'infeasible at T={duration:g} s: the {limit} limit of '
                            f'{problem.joint_names[joint]} reaches {ratio:.3f} x its limit',
                            **provenance)
-        return _infeasible_fixed_time(model, duration, h0, result.iterations, started,
-                                      options)
+        return _infeasible_fixed_time(model, duration, h0, started, options)
     if problem.mode is Mode.MIN_TIME:
         h, result = _solve_min_time(model, options)
         if h is None:
@@ -1282,7 +1281,7 @@ def _plan(problem: Problem, initial_intervals, options: SolverOptions) -> Plan:
         h = _on_servo_grid(model, h, options)
         spline = model.spline(h)
         how = f' ({result.message})' if REPAIRED in result.message else ''
-        return _finish(problem, spline, PlanStatus.OK, result.iterations, started,
+        return _finish(problem, spline, PlanStatus.OK, model.iterations, started,
                        f'min_time T={h.sum():.6g} s, '
                        f'{_describe_peaks(exact_peaks(spline, problem.limits))}{how}',
                        min_feasible_time=float(h.sum()), **_provenance(result))
@@ -1293,7 +1292,7 @@ def _plan(problem: Problem, initial_intervals, options: SolverOptions) -> Plan:
         h = _on_servo_grid(model, h, options)
     spline = model.spline(h)
     status = PlanStatus.OK if _exactly_feasible(spline, problem) else PlanStatus.NOT_CONVERGED
-    return _finish(problem, spline, status, result.iterations, started,
+    return _finish(problem, spline, status, model.iterations, started,
                    f'time_jerk T={h.sum():.6g} s (weights time {problem.weights.time:g}, '
                    f'jerk {problem.weights.jerk:g}), '
                    f'{_describe_peaks(exact_peaks(spline, problem.limits))}',
@@ -1302,7 +1301,7 @@ def _plan(problem: Problem, initial_intervals, options: SolverOptions) -> Plan:
 
 def _no_feasible_time(model, started):
     spline = model.spline(proportional_intervals(model.problem))
-    return _finish(model.problem, spline, PlanStatus.INFEASIBLE, 0, started,
+    return _finish(model.problem, spline, PlanStatus.INFEASIBLE, model.iterations, started,
                    'no feasible execution time found: the end velocities and accelerations '
                    'cannot be reconciled with the limits by stretching time', solver='start')
 

@@ -33,7 +33,12 @@ from ..spline import KnotSpline, solve_spline, spline_sensitivity, SplineSensiti
 
 
 class IntervalModel:
-    """Solves the spline for intervals h and keeps the last solution and its sensitivity."""
+    """
+    Solves the spline for intervals h and keeps the last solution and its sensitivity.
+
+    ``iterations`` counts the solver iterations of every solve run on the model (every
+    phase and fallback of one plan), as each solve adds its own.
+    """
 
     def __init__(self, problem: Problem):
         self.problem = problem
@@ -41,6 +46,12 @@ class IntervalModel:
         self._spline = None
         self._sensitivity = None
         self.evaluations = 0
+        self.iterations = 0
+
+    def counted(self, result):
+        """Add a solver result's iterations (negative: none) to :attr:`iterations`; return it."""
+        self.iterations += max(result.iterations, 0)
+        return result
 
     def spline(self, intervals) -> KnotSpline:
         self._update(intervals, with_sensitivity=False)
