@@ -18,6 +18,7 @@ import logging
 import os
 from pathlib import Path
 import subprocess
+import time
 
 from jerk_planner.core.planner import compile_solvers, plan, PlanStatus
 from jerk_planner.core.problem import Mode
@@ -101,6 +102,23 @@ def test_a_compilation_removes_what_killed_ones_left(empty_cache):
     assert dense_sqp.compile_solver(3, 2) == compiled.COMPILED
     assert not dead.exists() and not copy.exists()
     assert [path.name for path in scratch.iterdir()] == [alive.name]
+
+
+def test_libraries_unused_for_a_month_are_removed_at_the_next_compilation(empty_cache):
+    problem = smooth_problem(2, 1.0, joint_count=2)
+    assert dense_sqp.compile_solver(problem.interval_count, 2) == compiled.COMPILED
+    library = dense_sqp._library(problem.interval_count, 2)
+    month = compiled.UNUSED_DAYS * 86400
+    now = time.time()
+    old, recent = empty_cache / 'dense_sqp_9x9-0.so', empty_cache / 'dense_sqp_9x9-1.so'
+    old.write_bytes(b'')
+    recent.write_bytes(b'')
+    for path, age in ((old, month + 60), (recent, month - 60), (library, month + 60)):
+        os.utime(path, (now - age, now - age))
+    assert plan(problem).solver == 'dense_sqp' and _loaded_sizes()
+    assert library.stat().st_mtime > now - 60
+    assert dense_sqp.compile_solver(4, 2) == compiled.COMPILED
+    assert not old.exists() and recent.exists() and library.exists()
 
 
 def test_a_damaged_library_is_not_used(empty_cache, caplog):

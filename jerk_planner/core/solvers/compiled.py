@@ -32,7 +32,10 @@ never the plan.
 A library's name hashes what it is made of (casadi's version, the compiler and its flags,
 and what its caller passes: the code that builds the expressions and the problem size). It
 is written under a temporary name and then renamed, so that a reader finds a whole library
-or none, also while another process compiles the same one.
+or none, also while another process compiles the same one. Each version of the package or
+of casadi compiles libraries of its own (about 5 MB for the planner node's sizes); a
+library is marked used whenever it is loaded (:func:`mark_used`), and one unused for
+:data:`UNUSED_DAYS` is removed at the next compilation.
 """
 from __future__ import annotations
 
@@ -47,6 +50,7 @@ import shutil
 import signal
 import subprocess
 import tempfile
+import time
 
 logger = logging.getLogger(__name__)
 
@@ -65,6 +69,8 @@ POLL_PERIOD = 0.1
 SCRATCH, PARTIAL = '.scratch', '.partial'
 #: A library's status: it was in the cache, it has just been compiled, it could not be.
 CACHED, COMPILED, FAILED = 'cached', 'compiled', 'failed'
+#: A library neither compiled nor loaded for this many days is removed from the cache.
+UNUSED_DAYS = 30
 
 
 def cache_directory() -> Path:
@@ -100,6 +106,12 @@ def library_path(stem: str, *ingredients) -> Path:
     return cache_directory() / f'{stem}-{digest}.so'
 
 
+def mark_used(path: Path):
+    """Mark a library as used now (its modification time), so that it is not pruned."""
+    with contextlib.suppress(OSError):
+        os.utime(path)
+
+
 @functools.lru_cache(maxsize=None)
 def module_sources(*modules) -> str:
     """Return the hash of these modules' source code: an ingredient of their libraries."""
@@ -120,7 +132,7 @@ def compile_library(solver, path: Path, should_stop=None) -> str:
     The C source and the compiler's own temporary files are written to a scratch folder
     in the cache (:data:`SCRATCH`), removed afterwards; a process killed meanwhile (the
     planner node under SIGKILL) cannot remove its own, so each compilation first removes
-    those of processes that are gone.
+    those of processes that are gone, and the libraries unused for :data:`UNUSED_DAYS`.
     """
     command = compiler()
     if command is None:
@@ -172,7 +184,12 @@ def _compile(solver, command, path: Path, scratch: Path, should_stop) -> str:
 
 
 def _scratch_folder(cache: Path) -> Path:
-    """Return a new scratch folder in ``cache``, after removing those of dead processes."""
+    """
+    Return a new scratch folder in ``cache``.
+
+    First removes what dead processes left and the libraries unused for :data:`UNUSED_DAYS`
+    (a process that has one loaded keeps it: the file goes, its mapping stays).
+    """
     parent = cache / SCRATCH
     parent.mkdir(parents=True, exist_ok=True)
     for folder in parent.iterdir():
@@ -184,6 +201,11 @@ def _scratch_folder(cache: Path) -> Path:
         if owner.isdigit() and not _alive(int(owner)):
             with contextlib.suppress(OSError):
                 partial.unlink()
+    unused_since = time.time() - UNUSED_DAYS * 86400
+    for library in cache.glob('*.so'):
+        with contextlib.suppress(OSError):
+            if library.stat().st_mtime < unused_since:
+                library.unlink()
     return Path(tempfile.mkdtemp(prefix=f'{os.getpid()}-', dir=parent))
 
 

@@ -140,6 +140,7 @@ def _solver(interval_count: int, joint_count: int, max_iterations: int, toleranc
             path = _library(interval_count, joint_count)
             if path.exists():
                 solver = _loaded[key] = _load(path, max_iterations, tolerance)
+                compiled.mark_used(path)
         if solver is not None:
             return solver
     return _interpreted(*key)
@@ -235,6 +236,7 @@ def compile_solver(interval_count: int, joint_count: int, should_stop=None,
     """
     path = _library(interval_count, joint_count)
     if path.exists():
+        compiled.mark_used(path)
         return compiled.CACHED
     if starting is not None:
         starting(interval_count)
