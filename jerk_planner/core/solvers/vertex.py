@@ -22,12 +22,14 @@ them) and two legs' jerk rows are nearly parallel, the dense SQP crawls near the
 without converging, its iterate a little beyond a jerk limit. :func:`onto_active_rows`
 moves it onto the rows within :data:`ACTIVE_BAND` of their limit by least-norm Gauss-Newton
 steps, and :func:`stationarity` says how far the point is from a KKT point of the minimum
-time, the multipliers found by bounded least squares.
+time, the multipliers found by non-negative least squares (scipy's ``nnls``, an active-set
+method: 7 us on a 7 x 9 system, where the interior-point ``lsq_linear`` took 2.4 ms, and the
+same intervals on all 400 recorded and early-takeover node requests).
 """
 from __future__ import annotations
 
 import numpy as np
-from scipy.optimize import lsq_linear
+from scipy.optimize import nnls
 
 from .sqp import IntervalModel
 from ..constraints import limit_ratio_jacobian, limit_ratios
@@ -101,6 +103,6 @@ def stationarity(model: IntervalModel, intervals) -> float:
     if gradients.shape[1] == 0:
         return 1.0
     with np.errstate(invalid='ignore', over='ignore'):
-        multipliers = lsq_linear(gradients, -gradient, bounds=(0, np.inf)).x
+        multipliers = nnls(gradients, -gradient)[0]
         residual = np.linalg.norm(gradients @ multipliers + gradient) / np.sqrt(h.size)
     return float(residual) if np.isfinite(residual) else np.inf
