@@ -24,6 +24,7 @@ from jerk_planner.core.planner import (compile_solvers, minimum_time_intervals, 
 from jerk_planner.core.problem import Boundary
 from jerk_planner.core.problem_file import load_problem
 from jerk_planner.core.solvers import compiled as compiled_module, dense_sqp, full_space, vertex
+from jerk_planner.core.solvers.policy import MIN_TIME_DENSE_ITERATIONS
 from jerk_planner.core.solvers.sqp import IntervalModel, SolverOptions
 from jerk_planner.core.spline import solve_spline
 import numpy as np
@@ -128,7 +129,10 @@ def test_prepared_solvers_are_the_ones_a_plan_then_uses(compiled, tmp_path, monk
         assert compile_solvers(problem.joint_count, [count]) == {count: compiled_module.COMPILED}
     prepare_solvers(problem.joint_count, [problem.interval_count])
     built = _built_solvers()
-    assert built[0] == (not compiled) and len(built[1]) == compiled and built[2] == 1
+    # One solver of each iteration cap: fixed time, and the minimum time's two runs.
+    caps = len({dense_sqp.MAX_ITERATIONS, *MIN_TIME_DENSE_ITERATIONS})
+    assert built[0] == (not compiled) * caps and len(built[1]) == compiled * caps
+    assert built[2] == 1
     assert plan(problem).status is PlanStatus.OK
     assert _built_solvers() == built
     dense_sqp.forget_solvers()

@@ -126,7 +126,7 @@ def test_a_short_first_interval_reverses_at_once_where_the_shape_lets_the_start_
     assert result.execution_time <= polished.sum() * (1 + 1e-3) + problem.servo_period
 
 
-@pytest.mark.parametrize('index', [18, 144])
+@pytest.mark.parametrize('index', [18, 128])
 def test_a_dense_answer_far_longer_than_a_failed_starts_iterate_is_solved_again(
         recorded, index):
     """The short first interval's SQP stops unconverged near T; the half shape's is 2x."""
@@ -179,6 +179,23 @@ def test_where_no_dense_start_gives_a_minimum_ipopt_starts_from_the_shortest_nea
         assert iterates[int(np.argmin(excess))].sum() > 2 * result.execution_time
     else:
         assert len(ipopt_starts) > 1
+
+
+
+def test_a_dense_minimum_time_beyond_the_feasible_start_is_dropped(recorded, monkeypatch):
+    """Request 195 from 12 + 28 iterations: the restarted SQP converges at T = 1.3e10 s."""
+    from jerk_planner.core import planner
+    from jerk_planner.core.solvers.sqp import IntervalModel
+    problem = recorded[195]
+    monkeypatch.setattr(planner, 'MIN_TIME_DENSE_ITERATIONS', (12, 28))
+    model = IntervalModel(problem)
+    starts = planner._minimum_time_starts(model, lambda: planner._feasible_start(model))
+    found, _ = planner._minimum_time_dense(model, starts['half_short_first'](), SolverOptions())
+    assert found is not None and found[0].sum() > 1e6
+    assert planner._beyond_feasible_start(found[0], starts)
+    assert not planner._beyond_feasible_start(minimum_time_intervals(problem), starts)
+    result = plan(problem)
+    assert result.feasible and result.execution_time < starts['scaled']().sum()
 
 
 @pytest.mark.parametrize('index, from_iterate', [(1, False), (5, False), (7, False),

@@ -48,8 +48,8 @@ from .objective import jerk_integral, jerk_integral_gradient
 from .problem import LIMIT_NAMES, Mode, Problem, ProblemError
 from .sampling import sample, sampled_peaks, Samples, within_limits
 from .solvers import dense_sqp, full_space, vertex
-from .solvers.policy import (ITERATE_DRIFT, MIN_TIME_DENSE_STARTS, MIN_TIME_STARTS,
-                             MIN_TIME_UNCAPPED_STARTS, minimum_time_first,
+from .solvers.policy import (ITERATE_DRIFT, MIN_TIME_DENSE_ITERATIONS, MIN_TIME_DENSE_STARTS,
+                             MIN_TIME_STARTS, MIN_TIME_UNCAPPED_STARTS, minimum_time_first,
                              minimum_time_iterations, SLOWER_BASIN, SLOWER_BASIN_RATIO,
                              solvers)
 from .solvers.sqp import IntervalModel, minimize_sqp, Preempted, SolverOptions, SqpResult
@@ -557,11 +557,12 @@ def prepare_solvers(joint_count: int, interval_counts,
     if not full_space.available() or options.finite_differences or (
             options.formulation == 'reduced'):
         return
+    caps = {min(options.max_iterations, cap)
+            for cap in (dense_sqp.MAX_ITERATIONS, *MIN_TIME_DENSE_ITERATIONS)}
     for count in interval_counts:
         if _dense_size(count, options):
-            dense_sqp.prepare(count, joint_count,
-                              min(options.max_iterations, dense_sqp.MAX_ITERATIONS),
-                              use_compiled=options.compiled)
+            for cap in sorted(caps):
+                dense_sqp.prepare(count, joint_count, cap, use_compiled=options.compiled)
         full_space.prepare(count, joint_count, options.max_iterations)
 
 
@@ -865,12 +866,18 @@ def _minimum_time_dense_starts(model, starts, options):
     minimum: IPOPT from that iterate replaces it if it finds a shorter T. Where no start
     gives one, the second value is the shortest last iterate that nearly meets every limit
     (within :data:`.solvers.policy.SLOWER_BASIN_RATIO`), or None: IPOPT's first start.
+    An answer longer than a start that meets every limit is no minimum and is dropped with
+    its iterate (:func:`_beyond_feasible_start`).
     """
     iterates = []
     for name in MIN_TIME_DENSE_STARTS:
         if options.should_stop:
             return None, None
         found, iterate = _minimum_time_dense(model, starts[name](), options)
+        if found is not None and _beyond_feasible_start(found[0], starts):
+            logger.info('dense SQP minimum time T = %.6g s is beyond a feasible start',
+                        found[0].sum())
+            continue
         if found is not None:
             break
         iterates.append(iterate)
@@ -884,6 +891,20 @@ def _minimum_time_dense_starts(model, starts, options):
             if faster is not None and faster[0].sum() < found[0].sum():
                 return faster, None
     return found, None
+
+
+def _beyond_feasible_start(intervals, starts) -> bool:
+    """
+    Whether minimum-time ``intervals`` are longer than the feasible start (time scaling).
+
+    The SQP restarted from an unconverged iterate can converge far off: on recorded
+    request 195, with 12 + 28 iterations (:data:`.solvers.policy.MIN_TIME_DENSE_ITERATIONS`),
+    to T = 1.3e10 s, every limit holding, where the scaled shape takes 0.95 s.
+    """
+    if intervals.sum() <= starts['scaled']().sum():
+        return False
+    feasible = starts['feasible']()
+    return feasible is not None and intervals.sum() > feasible.sum()
 
 
 def _start_near_minimum_time(model, h0, options):
@@ -931,20 +952,26 @@ def _minimum_time_dense(model, start, options):
     The minimum time is its intervals and result, or None. Where the SQP ends unconverged,
     its last iterate is moved onto its active limit rows (where it is beyond them) and kept
     if it is then within :data:`STATIONARITY_TOLERANCE` of a KKT point
-    (:mod:`.solvers.vertex`); its result says so.
+    (:mod:`.solvers.vertex`); its result says so. Otherwise the SQP runs again from its
+    last iterate (:data:`.solvers.policy.MIN_TIME_DENSE_ITERATIONS`).
     """
     problem = model.problem
-    result = model.counted(dense_sqp.solve_dense(
-        problem, model.spline(np.maximum(start, problem.min_interval)), SOLVER_MARGIN,
-        max_iterations=min(options.max_iterations, dense_sqp.MAX_ITERATIONS),
-        jerk_weight=0.0, time_weight=1.0, use_compiled=options.compiled))
-    intervals = result.intervals
-    if not result.converged:
-        intervals = vertex.onto_active_rows(model, result.intervals, SOLVER_MARGIN)
-        residual = vertex.stationarity(model, intervals)
-        if residual <= STATIONARITY_TOLERANCE:
-            result = replace(result, intervals=intervals, converged=True, message=(
-                f'{result.message}, {REPAIRED} (KKT residual {residual:.1e})'))
+    iterate = np.maximum(start, problem.min_interval)
+    for cap in MIN_TIME_DENSE_ITERATIONS:
+        result = model.counted(dense_sqp.solve_dense(
+            problem, model.spline(iterate), SOLVER_MARGIN,
+            max_iterations=min(options.max_iterations, cap), jerk_weight=0.0,
+            time_weight=1.0, use_compiled=options.compiled))
+        intervals = result.intervals
+        if not result.converged:
+            intervals = vertex.onto_active_rows(model, result.intervals, SOLVER_MARGIN)
+            residual = vertex.stationarity(model, intervals)
+            if residual <= STATIONARITY_TOLERANCE:
+                result = replace(result, intervals=intervals, converged=True, message=(
+                    f'{result.message}, {REPAIRED} (KKT residual {residual:.1e})'))
+        if result.converged or options.should_stop:
+            break
+        iterate = np.maximum(result.intervals, problem.min_interval)
     if not result.converged or not _exactly_feasible(model.spline(result.intervals), problem):
         logger.info('dense SQP minimum time ended with %s', result.message)
         return None, intervals

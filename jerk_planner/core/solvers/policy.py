@@ -70,13 +70,30 @@ from ..problem import Problem
 #: 7226 (p90 56 ms rather than 93, in process). The scaled shape itself answers 189 but 182
 #: at the reference, and the half shape followed by the short first interval 183.
 MIN_TIME_DENSE_STARTS = ('half_short_first', 'half')
+#: Iteration caps of the dense SQP's minimum time from one start: where the first run ends
+#: unconverged and its last iterate, moved onto its active rows, is no KKT point
+#: (:mod:`.vertex`), the SQP runs again from that iterate, its line search's merit penalty
+#: reset. Against one run of 40, with :data:`SLOWER_BASIN_RATIO` 2.5: on the 200 recorded
+#: node requests, 197 at the multi-start reference rather than 196, 12 to IPOPT rather
+#: than 13, 4897 solver iterations in all rather than 5103; on 200 4-pose requests taking
+#: over 30 ms into the previous plan, 37 to IPOPT rather than 41, 13076 iterations rather
+#: than 15946, the same 198 at the reference; at a fixed T of 1.02 x the minimum on the
+#: recorded ones, 5932 rather than 6458, the same 198 at the reference's objective. Other
+#: splits, by iterations in all on both minimum-time sets (with the ratio at 2.0; 21049
+#: for one run of 40): 25 + 25 18711, 30 + 10 19546, 30 + 20 20173, 22 + 18 18370, 25 +
+#: 15 17950.
+MIN_TIME_DENSE_ITERATIONS = (25, 15)
 #: A dense answer longer than this many times an earlier start's last iterate, which meets
 #: every limit to :data:`SLOWER_BASIN_RATIO`, is likely the slower kind of minimum: IPOPT
 #: then runs from that iterate (:func:`.planner.plan`). On the recorded requests it ran 11
 #: times and 196 are at the reference rather than 189; on 200 4-pose requests taking over
 #: 30 ms into the previous plan, 11 times, IPOPT's iterations 4371 rather than 4768.
 SLOWER_BASIN = 1.3
-SLOWER_BASIN_RATIO = 2.0
+#: With the caps of :data:`MIN_TIME_DENSE_ITERATIONS`, recorded request 68's short first
+#: interval ends at 2.15 x a limit, 0.25 s, where IPOPT finds 0.196 s and the half shape
+#: converges at 0.474 s: at 2.0 the request had 0.474 s, and its fixed T at 1.02 x the
+#: reference 3.8 x the reference's jerk integral.
+SLOWER_BASIN_RATIO = 2.5
 #: Where no dense start gives a minimum time, IPOPT's first start is the shortest of their
 #: last iterates that meet every limit to :data:`SLOWER_BASIN_RATIO`: the SQP mostly ended
 #: crawling along its active rows at the optimum's T, a little beyond a limit. Its answer
