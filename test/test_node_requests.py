@@ -181,7 +181,6 @@ def test_where_no_dense_start_gives_a_minimum_ipopt_starts_from_the_shortest_nea
         assert len(ipopt_starts) > 1
 
 
-
 def test_a_dense_minimum_time_beyond_the_feasible_start_is_dropped(recorded, monkeypatch):
     """Request 195 from 12 + 28 iterations: the restarted SQP converges at T = 1.3e10 s."""
     from jerk_planner.core import planner
@@ -221,7 +220,6 @@ def test_a_fixed_time_near_its_minimum_is_solved_by_the_dense_sqp(
     assert result.feasible and result.converged and result.solver == 'dense_sqp'
     ipopt = plan(fixed, options=SolverOptions(formulation='full_space'))
     assert ipopt.feasible and result.objective <= ipopt.objective * (1 + 1e-6)
-
 
 
 @pytest.mark.parametrize('index, mode', [(44, Mode.MIN_TIME), (2, Mode.FIXED_TIME),
