@@ -249,6 +249,18 @@ def test_a_plans_iterations_are_those_of_every_solve_it_ran(recorded, monkeypatc
     assert len(solves) >= 2 and result.iterations == sum(solves) > solves[-1]
 
 
+def test_a_longer_t_than_the_minimum_from_a_moving_start_is_not_said_to_be_feasible(recorded):
+    """Request 126: feasible up to 1.12 x its minimum T by continuation; none found at 1.2 x."""
+    problem = recorded[126]
+    minimum = minimum_time_intervals(problem).sum()
+    result = plan(dataclasses.replace(problem, mode=Mode.FIXED_TIME,
+                                      execution_time=1.2 * minimum))
+    assert not result.feasible and not result.converged
+    assert result.min_feasible_time == pytest.approx(minimum)
+    assert 'a longer T need not be feasible' in result.message
+    assert 'iteration budget' not in result.message
+
+
 REFUSED = sorted((Path(__file__).parent / 'data' / 'refused_requests').glob('*.yaml'))
 
 

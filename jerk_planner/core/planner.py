@@ -1165,8 +1165,12 @@ def _infeasible_fixed_time(model, duration, h0, started, options):
         t_min = None if fastest is None else float(fastest.sum())
         minimum = 'minimum feasible T = ' + ('unknown' if t_min is None else f'{t_min:.6g} s')
         if t_min is not None and t_min <= duration:
-            # T is feasible and the solver's budget ran out first (Case A after one SLSQP
-            # iteration had read "cannot be met ... minimum feasible T = 8.92 s" at 9.1 s).
+            # At rest the minimum-time intervals stretched to T meet every limit, so the
+            # solver's budget ran out first (Case A after one SLSQP iteration had read
+            # "cannot be met ... minimum feasible T = 8.92 s" at 9.1 s). From a moving start
+            # or to a moving end a longer T need not be feasible: recorded node request 126
+            # is, by continuation from its minimum T, up to 1.12 x it, and at 1.2 x no
+            # solver finds intervals.
             stretched = model.spline(fastest * (duration / t_min))
             if _exactly_feasible(stretched, problem):
                 return _finish(problem, stretched, PlanStatus.OK, model.iterations, started,
@@ -1179,8 +1183,10 @@ def _infeasible_fixed_time(model, duration, h0, started, options):
                            started,
                            f'not converged at T={duration:g} s: no intervals meeting every '
                            f'limit were found (the least peak found is {ratio:.3f} x the '
-                           f'{limit} limit of {problem.joint_names[joint]}), though T = '
-                           f'{t_min:.6g} s is feasible; raise the iteration budget',
+                           f'{limit} limit of {problem.joint_names[joint]}); the minimum '
+                           f'feasible T is {t_min:.6g} s, but with a moving start or end a '
+                           f'longer T need not be feasible (the minimum-time intervals '
+                           f'stretched to T break a limit)',
                            min_feasible_time=t_min, best_ratio=ratio, solver=minimax.solver,
                            converged=False)
     else:
