@@ -261,6 +261,30 @@ def test_a_longer_t_than_the_minimum_from_a_moving_start_is_not_said_to_be_feasi
     assert 'iteration budget' not in result.message
 
 
+@pytest.mark.parametrize('index, later', [(4, True), (10, True), (1, False)])
+def test_a_minimum_time_reaches_the_servo_grid_stretching_all_but_its_first_interval(
+        recorded, monkeypatch, index, later):
+    """From a moving start the uniform stretch breaks a limit; keeping h_0 holds on 4, 10."""
+    from jerk_planner.core import planner
+    from jerk_planner.core.solvers.sqp import IntervalModel
+    problem = recorded[index]
+    model = IntervalModel(problem)
+    minimum = minimum_time_intervals(problem)
+    grid = np.ceil(minimum.sum() / problem.servo_period) * problem.servo_period
+    assert not planner._exactly_feasible(model.spline(minimum * grid / minimum.sum()),
+                                         problem)
+    solves = []
+    fixed_time = planner._solve_fixed_time
+    monkeypatch.setattr(planner, '_solve_fixed_time',
+                        lambda *args: solves.append(args[1]) or fixed_time(*args))
+    result = plan(problem)
+    assert result.feasible and result.execution_time == pytest.approx(grid, abs=1e-12)
+    if later:
+        assert not solves and result.intervals[0] == minimum[0]
+    else:
+        assert solves[0] == pytest.approx(grid)
+
+
 REFUSED = sorted((Path(__file__).parent / 'data' / 'refused_requests').glob('*.yaml'))
 
 

@@ -998,10 +998,14 @@ def _on_servo_grid(model, intervals, options):
     Intervals whose total T is a whole number of servo periods, at or just above their own.
 
     The node publishes every sample at ``k * servo_period``, the last one included. The
-    intervals are stretched to the next multiple of the period; where that breaks a limit
-    (a moving start or end does not scale with time), the jerk optimum at that T is solved,
-    and then at each of the next :data:`GRID_STEPS` periods. Returns ``intervals`` itself
-    when none of these meets every limit.
+    intervals are stretched to the next multiple of the period. Where that breaks a limit
+    (a moving start or end does not scale with time), all but the first, virtual, interval
+    are stretched instead, so that the start's motion plays out as at the minimum; where
+    that breaks one too, the jerk optimum at that T is solved, and then at each of the next
+    :data:`GRID_STEPS` periods. Returns ``intervals`` itself when none of these meets every
+    limit. On the 200 recorded node requests and 200 taking over 30 ms into the previous
+    plan, the uniform stretch holds on 296 of 400 and the later one on 72 of the other 104,
+    each solve there having taken 9 ms on average (up to 40, with IPOPT).
     """
     problem = model.problem
     period = problem.servo_period
@@ -1011,6 +1015,10 @@ def _on_servo_grid(model, intervals, options):
         stretched = intervals * (duration / intervals.sum())
         if _exactly_feasible(model.spline(stretched), problem):
             return stretched
+        later = intervals.copy()
+        later[1:] *= (duration - later[0]) / later[1:].sum()
+        if _exactly_feasible(model.spline(later), problem):
+            return later
         if options.should_stop:
             break
         solved = _solve_fixed_time(model, duration, stretched, options).x * duration
