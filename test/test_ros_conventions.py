@@ -403,7 +403,12 @@ def test_the_first_lead_covers_the_longest_of_the_last_solves_of_a_size():
 
 
 def test_a_request_as_slow_as_the_last_of_its_size_is_solved_once(tmp_path):
-    """A solve longer than half the lead is redone with a longer lead, unless foreseen."""
+    """
+    A solve longer than half the lead is redone with a longer lead, unless foreseen.
+
+    Two requests of as many poses go first: the lead foresees the longest of the last
+    solves, and a second one makes the test depend less on one solve's wall time.
+    """
     import re
     from geometry_msgs.msg import PoseArray
     with _graph(tmp_path, planner=NO_SERVO) as (node, spin, _):
@@ -411,12 +416,13 @@ def test_a_request_as_slow_as_the_last_of_its_size_is_solved_once(tmp_path):
         messages, plans = _listen(node)
         path = 2.0 * np.sin(np.linspace(0, 4 * np.pi, 300))
         _publish_until_planned(spin, publisher, _roll_poses(path), plans)
-        publisher.publish(_roll_poses(-0.75 * path))
-        assert wait_until(lambda: len(plans) >= 2, WAIT, spin), messages
+        for count, scale in ((2, -1.0), (3, 0.75)):
+            publisher.publish(_roll_poses(scale * path))
+            assert wait_until(lambda: len(plans) >= count, WAIT, spin), messages
         log = next(tmp_path.glob('planner_*.log'))
         pattern = (r'published \(waypoints\) ([0-9.]+) ms after the request arrived '
                    r'\(solved in ([0-9.]+) ms')
-        assert wait_until(lambda: len(re.findall(pattern, log.read_text())) >= 2, WAIT, spin)
+        assert wait_until(lambda: len(re.findall(pattern, log.read_text())) >= 3, WAIT, spin)
         published, solved = map(float, re.findall(pattern, log.read_text())[-1])
         # Solved twice, it would be published after about twice its solve.
         assert solved > 50 and published < 1.5 * solved, log.read_text()
