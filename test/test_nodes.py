@@ -18,7 +18,6 @@ import contextlib
 import dataclasses
 import os
 from pathlib import Path
-import tempfile
 import time
 
 from jerk_planner.bags.bag import read_messages
@@ -38,9 +37,9 @@ NAMES = [f'leg_{i}' for i in range(1, 7)]
 
 
 @pytest.fixture(scope='module')
-def nodes():
+def nodes(tmp_path_factory):
     """Start a planner and a servo on this test run's own DDS domain, and a client."""
-    work = Path(tempfile.mkdtemp(prefix='jerk_planner_nodes_'))
+    work = tmp_path_factory.mktemp('nodes')
     env = isolated_environment(work / 'ros_log', int(os.environ['ROS_DOMAIN_ID']))
     planner = start_node('ros.planner_node', ['--params-file', PARAMS, '-p',
                                               'replan_lead_time:=0.12'], env, work / 'planner.log')

@@ -24,8 +24,6 @@ on a slow machine too; the bench reports the shorter lags.
 """
 import dataclasses
 import os
-from pathlib import Path
-import tempfile
 
 from jerk_planner.config_files import config_path
 from jerk_planner.core.poses import load_platform
@@ -46,10 +44,10 @@ WAIT = 30.0
 
 
 @pytest.fixture(scope='module')
-def stream():
+def stream(tmp_path_factory):
     """Start a planner streaming at horizon 8 and a servo on this run's domain; a client."""
     from geometry_msgs.msg import PoseStamped
-    work = Path(tempfile.mkdtemp(prefix='jerk_planner_stream_'))
+    work = tmp_path_factory.mktemp('stream')
     env = isolated_environment(work / 'ros_log', int(os.environ['ROS_DOMAIN_ID']))
     planner = start_node('ros.planner_node', ['--params-file', PARAMS, '-p', 'stream.horizon:=8',
                                               '-p', f'stream.lead_time:={LEAD}'], env,
