@@ -141,6 +141,7 @@ def compile_library(solver, path: Path, should_stop=None) -> str:
         return FAILED
     try:
         scratch = _scratch_folder(path.parent)
+        _remove_unused(path.parent)
     except OSError as error:
         logger.warning('cannot write to the solver cache %s: %s', path.parent, error)
         return FAILED
@@ -184,12 +185,7 @@ def _compile(solver, command, path: Path, scratch: Path, should_stop) -> str:
 
 
 def _scratch_folder(cache: Path) -> Path:
-    """
-    Return a new scratch folder in ``cache``.
-
-    First removes what dead processes left and the libraries unused for :data:`UNUSED_DAYS`
-    (a process that has one loaded keeps it: the file goes, its mapping stays).
-    """
+    """Return a new scratch folder in ``cache``, after removing what dead processes left."""
     parent = cache / SCRATCH
     parent.mkdir(parents=True, exist_ok=True)
     for folder in parent.iterdir():
@@ -201,12 +197,20 @@ def _scratch_folder(cache: Path) -> Path:
         if owner.isdigit() and not _alive(int(owner)):
             with contextlib.suppress(OSError):
                 partial.unlink()
+    return Path(tempfile.mkdtemp(prefix=f'{os.getpid()}-', dir=parent))
+
+
+def _remove_unused(cache: Path):
+    """
+    Remove the libraries in ``cache`` unused for :data:`UNUSED_DAYS` (:func:`mark_used`).
+
+    A process that has one loaded keeps it: the file goes, its mapping stays.
+    """
     unused_since = time.time() - UNUSED_DAYS * 86400
     for library in cache.glob('*.so'):
         with contextlib.suppress(OSError):
             if library.stat().st_mtime < unused_since:
                 library.unlink()
-    return Path(tempfile.mkdtemp(prefix=f'{os.getpid()}-', dir=parent))
 
 
 def _alive(pid: int) -> bool:
