@@ -148,12 +148,21 @@ def test_a_dense_answer_far_longer_than_a_failed_starts_iterate_is_solved_again(
 @pytest.mark.parametrize('drift', [None, 0.5])
 def test_where_no_dense_start_gives_a_minimum_ipopt_starts_from_the_shortest_near_iterate(
         recorded, monkeypatch, drift):
-    """Request 44: the half shape's iterate is at the other kind of minimum, 2 x longer."""
+    """
+    Request 44: the half shape's iterate is at the other kind of minimum, 2 x longer.
+
+    The scaled SQP from the shortest iterate solves 44 itself (the next test); here it is
+    left out, so that IPOPT runs.
+    """
     from jerk_planner.core import planner
     from jerk_planner.core.constraints import limit_ratios
     from jerk_planner.core.solvers.sqp import IntervalModel
     problem = recorded[44]
     model = IntervalModel(problem)
+    dense = planner._minimum_time_dense
+    monkeypatch.setattr(planner, '_minimum_time_dense',
+                        lambda model, start, options, scaled=False: (None, start) if scaled
+                        else dense(model, start, options))
     starts = planner._minimum_time_starts(model, lambda: None)
     iterates = []
     for name in planner.MIN_TIME_DENSE_STARTS:
@@ -195,6 +204,33 @@ def test_a_dense_minimum_time_beyond_the_feasible_start_is_dropped(recorded, mon
     assert not planner._beyond_feasible_start(minimum_time_intervals(problem), starts)
     result = plan(problem)
     assert result.feasible and result.execution_time < starts['scaled']().sum()
+
+
+@pytest.mark.parametrize('index', [35, 44, 147])
+def test_where_no_dense_start_gives_a_minimum_the_sqp_scaled_by_the_iterate_does(
+        recorded, monkeypatch, index):
+    """IPOPT from the same iterate (20-60 ms) finds the same T; it does not run."""
+    from jerk_planner.core import planner
+    from jerk_planner.core.solvers.sqp import IntervalModel
+    problem = recorded[index]
+    model = IntervalModel(problem)
+    starts = planner._minimum_time_starts(model, lambda: None)
+    iterates = [planner._minimum_time_dense(model, starts[name](), SolverOptions())
+                for name in planner.MIN_TIME_DENSE_STARTS]
+    assert all(found is None for found, _ in iterates)
+    shortest = min((iterate for _, iterate in iterates), key=np.sum)
+    unscaled, _ = planner._minimum_time_dense(model, shortest, SolverOptions())
+    (scaled, _), _ = planner._minimum_time_dense(model, shortest, SolverOptions(), scaled=True)
+    ipopt, _ = planner._minimum_time_in_full_space(model, shortest, SolverOptions())
+    assert unscaled is None and scaled.sum() == pytest.approx(ipopt.sum(), rel=1e-6)
+    calls = []
+    in_full_space = planner._minimum_time_in_full_space
+    monkeypatch.setattr(planner, '_minimum_time_in_full_space',
+                        lambda *args: calls.append(args) or in_full_space(*args))
+    result = plan(problem)
+    assert result.solver == 'dense_sqp' and result.converged and not calls
+    assert result.execution_time == pytest.approx(
+        np.ceil(scaled.sum() / problem.servo_period - 1e-9) * problem.servo_period, abs=1e-9)
 
 
 @pytest.mark.parametrize('index, from_iterate', [(1, False), (5, False), (7, False),

@@ -864,10 +864,14 @@ def _minimum_time_dense_starts(model, starts, options):
     iterate, nearly feasible, is much shorter than the answer
     (:data:`.solvers.policy.SLOWER_BASIN`), the answer is likely the slower kind of local
     minimum: IPOPT from that iterate replaces it if it finds a shorter T. Where no start
-    gives one, the second value is the shortest last iterate that nearly meets every limit
-    (within :data:`.solvers.policy.SLOWER_BASIN_RATIO`), or None: IPOPT's first start.
-    An answer longer than a start that meets every limit is no minimum and is dropped with
-    its iterate (:func:`_beyond_feasible_start`).
+    gives one, the SQP runs once more from the shortest last iterate that nearly meets
+    every limit (within :data:`.solvers.policy.SLOWER_BASIN_RATIO`), its variables scaled
+    by that iterate (:func:`.dense_sqp.solve_dense`); where that fails too, the second
+    value is that iterate, or None: IPOPT's first start. Of the 200 recorded node requests
+    3 rather than 0 are answered so and 9 go to IPOPT; of 200 4-pose requests taking over
+    30 ms into the previous plan, 28 and 9 (37 had gone to IPOPT at 20-60 ms each), at the
+    same T as before on all 400. An answer longer than a start that meets every limit is no
+    minimum and is dropped with its iterate (:func:`_beyond_feasible_start`).
     """
     iterates = []
     for name in MIN_TIME_DENSE_STARTS:
@@ -883,7 +887,14 @@ def _minimum_time_dense_starts(model, starts, options):
         iterates.append(iterate)
     near = [h for h in iterates if _nearly_feasible(model, h)]
     if found is None:
-        return None, min(near, key=np.sum, default=None)
+        shortest = min(near, key=np.sum, default=None)
+        if shortest is None or options.should_stop:
+            return None, shortest
+        # The SQP once more from there, its variables scaled by that iterate.
+        found, _ = _minimum_time_dense(model, shortest, options, scaled=True)
+        if found is None or _beyond_feasible_start(found[0], starts):
+            return None, shortest
+        return found, None
     for iterate in near:
         if found[0].sum() > SLOWER_BASIN * iterate.sum() and not options.should_stop:
             faster = _minimum_time_in_full_space(model, iterate, options,
@@ -945,7 +956,7 @@ def _nearly_feasible(model, intervals) -> bool:
     return bool(np.abs(ratios).max() < SLOWER_BASIN_RATIO)
 
 
-def _minimum_time_dense(model, start, options):
+def _minimum_time_dense(model, start, options, scaled=False):
     """
     Return the dense SQP's minimum time from ``start`` and its last iterate (s).
 
@@ -953,7 +964,8 @@ def _minimum_time_dense(model, start, options):
     its last iterate is moved onto its active limit rows (where it is beyond them) and kept
     if it is then within :data:`STATIONARITY_TOLERANCE` of a KKT point
     (:mod:`.solvers.vertex`); its result says so. Otherwise the SQP runs again from its
-    last iterate (:data:`.solvers.policy.MIN_TIME_DENSE_ITERATIONS`).
+    last iterate (:data:`.solvers.policy.MIN_TIME_DENSE_ITERATIONS`). ``scaled``: its
+    variables are the intervals divided by each run's start (:func:`.dense_sqp.solve_dense`).
     """
     problem = model.problem
     iterate = np.maximum(start, problem.min_interval)
@@ -961,7 +973,7 @@ def _minimum_time_dense(model, start, options):
         result = model.counted(dense_sqp.solve_dense(
             problem, model.spline(iterate), SOLVER_MARGIN,
             max_iterations=min(options.max_iterations, cap), jerk_weight=0.0,
-            time_weight=1.0, use_compiled=options.compiled))
+            time_weight=1.0, use_compiled=options.compiled, scaled=scaled))
         intervals = result.intervals
         if not result.converged:
             intervals = vertex.onto_active_rows(model, result.intervals, SOLVER_MARGIN)

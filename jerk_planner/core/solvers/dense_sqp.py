@@ -31,6 +31,13 @@ free): on the node's own requests (test/data/node_requests) its optimum is a ver
 active limit rows as intervals, and the SQP reaches it in 8-14 iterations (median, by its
 start, :data:`.policy.MIN_TIME_DENSE_STARTS`) where IPOPT takes about 26.
 
+The variables are the intervals divided by scales that come as parameters: ones (the
+intervals themselves, the default), or the start's intervals (``scaled``), so that every
+variable starts at 1 however short the first, virtual, interval is. Scaled, the SQP takes
+more iterations from the usual starts (the recorded requests' median 23 rather than 16),
+but from the last iterate of a failed unscaled run it converges where IPOPT was needed
+(:func:`.planner.plan`).
+
 The rows are the ones of :mod:`.constraints` and :mod:`.full_space`: velocity at the
 interior knots (Eq. 16) and at each interval's stationary point (Eq. 17), acceleration at the
 interior knots (Eq. 18) and the jerk of each interval (Eq. 19), each divided by its limit.
@@ -182,12 +189,15 @@ def _build(interval_count: int, joint_count: int, max_iterations: int, tolerance
     Build the SQP solver for one problem size: the problem's data come as parameters.
 
     Parameters p: the via points (column-major), start and end velocity and acceleration,
-    the velocity, acceleration and jerk limits (N each), and the weights of the jerk
-    integral and of T in the objective.
+    the velocity, acceleration and jerk limits (N each), the weights of the jerk integral
+    and of T in the objective, and the scales of the intervals (s): the variables are the
+    intervals divided by them (:func:`solve_dense`).
     """
     import casadi as ca
     count, n = interval_count, joint_count
-    h = ca.SX.sym('h', count)
+    scale = ca.SX.sym('scale', count)
+    x = ca.SX.sym('x', count)
+    h = x * scale
     waypoints = ca.SX.sym('waypoints', count - 1, n)
     rows = [ca.SX.sym(name, 1, n) for name in (
         'start_velocity', 'start_acceleration', 'end_velocity', 'end_acceleration',
@@ -208,8 +218,9 @@ def _build(interval_count: int, joint_count: int, max_iterations: int, tolerance
         ca.vec(step / durations / ca.repmat(jerk_limit, count, 1)),
         ca.vec(extremum / ca.repmat(velocity_limit, count, 1)))
     jerk = ca.sum1(ca.sum2(step**2) / h)
-    p = ca.vertcat(ca.vec(waypoints), *(row.T for row in rows), jerk_weight, time_weight)
-    nlp = {'x': h, 'p': p, 'f': jerk_weight * jerk + time_weight * ca.sum1(h), 'g': g}
+    p = ca.vertcat(ca.vec(waypoints), *(row.T for row in rows), jerk_weight, time_weight,
+                   scale)
+    nlp = {'x': x, 'p': p, 'f': jerk_weight * jerk + time_weight * ca.sum1(h), 'g': g}
     return ca.nlpsol(SOLVER, 'sqpmethod', nlp, _options(max_iterations, tolerance))
 
 
@@ -273,7 +284,7 @@ def forget_solvers():
 def solve_dense(problem: Problem, start: KnotSpline, margin: float,
                 max_iterations: int = MAX_ITERATIONS, tolerance: float = 1e-10,
                 jerk_weight: float = 1.0, time_weight: float = 0.0,
-                use_compiled: bool = True) -> NlpResult:
+                use_compiled: bool = True, scaled: bool = False) -> NlpResult:
     """
     Minimise k_J * jerk integral + k_T * T subject to the limits (paper Eq. 13-19) by SQP.
 
@@ -298,6 +309,10 @@ def solve_dense(problem: Problem, start: KnotSpline, margin: float,
         k_J (per units^2 / s^5) and k_T (per s), as for :func:`.full_space.solve_full_space`.
     use_compiled : bool
         Whether a compiled library of the size, if cached, is used (:func:`_solver`).
+    scaled : bool
+        Whether the variables are the intervals divided by the start's, all 1 at the start,
+        rather than the intervals (s). Multiplied by 1, the unscaled variables give the
+        same numbers to the last bit.
 
     """
     count = problem.interval_count
@@ -309,15 +324,16 @@ def solve_dense(problem: Problem, start: KnotSpline, margin: float,
         boundary.start_acceleration, boundary.end_velocity, boundary.end_acceleration,
         limits.velocity, limits.acceleration, limits.jerk,
         [jerk_weight / reference, time_weight / reference]])
+    scale = start.intervals if scaled else np.ones(count)
     solver = _solver(count, problem.joint_count, max_iterations, tolerance, use_compiled)
     shrink = 1 - margin
     rows = solver.size_out('g')[0] - 1
     total = [duration, duration] if time_weight == 0 else [0.0, np.inf]
-    result = solver(x0=start.intervals, p=parameters, lbx=np.full(count, problem.min_interval),
-                    ubx=np.full(count, np.inf),
+    result = solver(x0=start.intervals / scale, p=np.concatenate([parameters, scale]),
+                    lbx=problem.min_interval / scale, ubx=np.full(count, np.inf),
                     lbg=np.concatenate([total[:1], np.full(rows, -shrink)]),
                     ubg=np.concatenate([total[1:], np.full(rows, shrink)]))
-    intervals = np.asarray(result['x']).ravel()
+    intervals = np.asarray(result['x']).ravel() * scale
     try:
         stats = solver.stats()
     except RuntimeError:
