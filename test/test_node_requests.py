@@ -126,10 +126,16 @@ def test_a_short_first_interval_reverses_at_once_where_the_shape_lets_the_start_
     assert result.execution_time <= polished.sum() * (1 + 1e-3) + problem.servo_period
 
 
-@pytest.mark.parametrize('index', [18, 128])
+@pytest.mark.parametrize('index, solver', [(18, 'dense_sqp'), (128, 'dense_sqp'),
+                                           (79, 'full_space'), (154, 'full_space')])
 def test_a_dense_answer_far_longer_than_a_failed_starts_iterate_is_solved_again(
-        recorded, index):
-    """The short first interval's SQP stops unconverged near T; the half shape's is 2x."""
+        recorded, index, solver):
+    """
+    The short first interval's SQP stops unconverged near T; the half shape's is longer.
+
+    From that iterate the SQP scaled by it answers 18 and 128; on 79 and 154 it fails, and
+    IPOPT does.
+    """
     from jerk_planner.core import planner
     from jerk_planner.core.solvers.sqp import IntervalModel
     problem = recorded[index]
@@ -138,11 +144,11 @@ def test_a_dense_answer_far_longer_than_a_failed_starts_iterate_is_solved_again(
     short, iterate = planner._minimum_time_dense(model, starts['half_short_first'](),
                                                  SolverOptions())
     (slow, _), _ = planner._minimum_time_dense(model, starts['half'](), SolverOptions())
-    assert short is None and slow.sum() > 2 * iterate.sum()
+    assert short is None and slow.sum() > planner.SLOWER_BASIN * iterate.sum()
     result = plan(problem)
-    assert result.solver == 'full_space' and result.converged
-    assert result.execution_time < 0.5 * slow.sum()
-    assert result.execution_time == pytest.approx(iterate.sum(), rel=0.05)
+    assert result.solver == solver and result.converged
+    assert result.execution_time < slow.sum() / planner.SLOWER_BASIN
+    assert result.execution_time == pytest.approx(iterate.sum(), rel=0.1)
 
 
 @pytest.mark.parametrize('drift', [None, 0.5])

@@ -863,7 +863,8 @@ def _minimum_time_dense_starts(model, starts, options):
     The minimum time is its intervals and result, or None. Where an earlier start's last
     iterate, nearly feasible, is much shorter than the answer
     (:data:`.solvers.policy.SLOWER_BASIN`), the answer is likely the slower kind of local
-    minimum: IPOPT from that iterate replaces it if it finds a shorter T. Where no start
+    minimum: the SQP scaled by that iterate, or where it fails IPOPT from there, replaces
+    it if it finds a shorter T (of the recorded requests, 6 of 8 without IPOPT). Where no start
     gives one, the SQP runs once more from the shortest last iterate that nearly meets
     every limit (within :data:`.solvers.policy.SLOWER_BASIN_RATIO`), its variables scaled
     by that iterate (:func:`.dense_sqp.solve_dense`); where that fails too, the second
@@ -897,8 +898,10 @@ def _minimum_time_dense_starts(model, starts, options):
         return found, None
     for iterate in near:
         if found[0].sum() > SLOWER_BASIN * iterate.sum() and not options.should_stop:
-            faster = _minimum_time_in_full_space(model, iterate, options,
-                                                 minimum_time_iterations(model.problem))
+            faster, _ = _minimum_time_dense(model, iterate, options, scaled=True)
+            if faster is None or faster[0].sum() >= found[0].sum():
+                faster = _minimum_time_in_full_space(model, iterate, options,
+                                                     minimum_time_iterations(model.problem))
             if faster is not None and faster[0].sum() < found[0].sum():
                 return faster, None
     return found, None
