@@ -327,6 +327,31 @@ def test_a_minimum_time_reaches_the_servo_grid_stretching_all_but_its_first_inte
         assert solves[0] == pytest.approx(grid)
 
 
+@pytest.mark.parametrize('index', [44, 58, 147])
+def test_a_fixed_time_near_its_minimum_starts_from_the_scaled_sqp_where_the_iterate_is_long(
+        recorded, index):
+    """The first start's nearly feasible iterate is longer than T; scaled, it gives T_min."""
+    from jerk_planner.core import planner
+    from jerk_planner.core.solvers.sqp import IntervalModel
+    problem = recorded[index]
+    duration = 1.02 * minimum_time_intervals(problem).sum()
+    fixed = dataclasses.replace(problem, mode=Mode.FIXED_TIME, execution_time=duration)
+    model = IntervalModel(fixed)
+    starts = planner._minimum_time_starts(model, lambda: None)
+    found, iterate = planner._minimum_time_dense(model, starts['half_short_first'](),
+                                                 SolverOptions())
+    assert found is None and planner._nearly_feasible(model, iterate)
+    assert iterate.sum() > duration
+    (scaled, _), _ = planner._minimum_time_dense(model, iterate, SolverOptions(), scaled=True)
+    start = planner._start_near_minimum_time(
+        model, planner.proportional_intervals(fixed, duration), SolverOptions())
+    np.testing.assert_allclose(start, scaled * duration / scaled.sum(), rtol=1e-12)
+    result = plan(fixed)
+    assert result.feasible and result.converged and result.solver == 'dense_sqp'
+    ipopt = plan(fixed, options=SolverOptions(formulation='full_space'))
+    assert result.objective <= ipopt.objective * (1 + 1e-6)
+
+
 REFUSED = sorted((Path(__file__).parent / 'data' / 'refused_requests').glob('*.yaml'))
 
 

@@ -930,10 +930,13 @@ def _start_near_minimum_time(model, h0, options):
     SQP's minimum time, a few milliseconds, then starts it instead when it is no longer than
     T (:func:`.solvers.policy.minimum_time_first`): from the first of its starts that gives
     one or a nearly feasible last iterate (:func:`_nearly_feasible`), which is as good a
-    start. On the recorded node requests at 1.02 x their minimum T: the dense SQP solves 189
-    of 200 from it, 198 at the reference's objective, against 118 from the shape; with the
-    minimum time itself required (both starts, then IPOPT), 197 at the reference, one at
-    3.8 x its objective, p90 14 rather than 10 ms.
+    start. Where that iterate is longer than T, the SQP scaled by it runs from there, as
+    where no start gives a minimum time (:func:`_minimum_time_dense_starts`). On the
+    recorded node requests at 1.02 x their minimum T: the dense SQP solves 195 of 200 from
+    it (190 without the scaled run, 118 from the shape), 198 at the reference's objective;
+    with the minimum time itself required (both starts, then IPOPT), 197 at the reference,
+    one at 3.8 x its objective, p90 14 rather than 10 ms; with the scaled run from every
+    nearly feasible iterate, 197 solved but 197 at the reference (request 68 at 3.8 x).
     """
     problem = model.problem
     duration = h0.sum()
@@ -948,6 +951,9 @@ def _start_near_minimum_time(model, h0, options):
         found, iterate = _minimum_time_dense(model, starts[name](), options)
         fastest = found[0] if found is not None else (
             iterate if _nearly_feasible(model, iterate) else None)
+        if fastest is not None and fastest.sum() > duration and found is None:
+            scaled, _ = _minimum_time_dense(model, iterate, options, scaled=True)
+            fastest = fastest if scaled is None else scaled[0]
         if fastest is not None:
             return h0 if fastest.sum() > duration else fastest * (duration / fastest.sum())
     return h0
