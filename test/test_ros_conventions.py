@@ -407,7 +407,8 @@ def test_a_request_as_slow_as_the_last_of_its_size_is_solved_once(tmp_path):
     A solve longer than half the lead is redone with a longer lead, unless foreseen.
 
     Two requests of as many poses go first: the lead foresees the longest of the last
-    solves, and a second one makes the test depend less on one solve's wall time.
+    solves, and a second one makes the test depend less on one solve's wall time. Then a
+    request of a size not solved before outruns its lead, and is planned again.
     """
     import re
     from geometry_msgs.msg import PoseArray
@@ -426,6 +427,13 @@ def test_a_request_as_slow_as_the_last_of_its_size_is_solved_once(tmp_path):
         published, solved = map(float, re.findall(pattern, log.read_text())[-1])
         # Solved twice, it would be published after about twice its solve.
         assert solved > 50 and published < 1.5 * solved, log.read_text()
+        assert 'planning again' not in log.read_text()
+        # A request of a size not solved before, taking over the running plan, outruns its
+        # lead: it is planned again, and the log says so.
+        publisher.publish(_roll_poses(np.sin(np.linspace(0, 4 * np.pi, 310))))
+        assert wait_until(lambda: len(plans) >= 4, WAIT, spin), messages
+        assert re.search(r'planning again \(waypoints, 310 waypoints\) with a lead of \d+ '
+                         r'ms: the solve took [0-9.]+ ms', log.read_text()), log.read_text()
 
 
 def test_the_node_answers_while_a_replan_is_planned(tmp_path):

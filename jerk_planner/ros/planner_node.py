@@ -650,7 +650,12 @@ class PlannerNode(Node):
             if start is None:
                 stamp = now + int(settings.replan_lead_time * NANOSECONDS)
                 return result, stamp, self._messages(result, stamp, settings)
-            lead = _lead_after(settings, time.monotonic() - started)
+            solve_time = time.monotonic() - started
+            lead = _lead_after(settings, solve_time)
+            self.get_logger().info(
+                f'planning again ({request.source}, {request.waypoints.shape[0]} waypoints) '
+                f'with a lead of {lead * 1e3:.0f} ms: the solve took {solve_time * 1e3:.1f} ms '
+                f'and left {(stamp - now) / 1e6:.1f} ms before the takeover')
         raise ProblemError(f'planning took longer than its lead time in '
                            f'{MAX_PLANNING_ATTEMPTS} attempts (last lead {lead:.3f} s)')
 
