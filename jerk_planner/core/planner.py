@@ -951,7 +951,7 @@ def _start_near_minimum_time(model, h0, options):
         found, iterate = _minimum_time_dense(model, starts[name](), options)
         fastest = found[0] if found is not None else (
             iterate if _nearly_feasible(model, iterate) else None)
-        if fastest is not None and fastest.sum() > duration and found is None:
+        if found is None and fastest is not None and fastest.sum() > duration:
             scaled, _ = _minimum_time_dense(model, iterate, options, scaled=True)
             fastest = fastest if scaled is None else scaled[0]
         if fastest is not None:

@@ -25,12 +25,13 @@ fixed_time, more intervals                        full_space, reduced, start
 fixed_time, a part of a long path (paper Eq. 11)  full_space, start (:func:`for_parts`;
                                                   a part that fails is merged)
 min_time, up to :data:`DENSE_MAX_INTERVALS`        dense_sqp from :data:`MIN_TIME_DENSE_STARTS`
-                                                  (full_space from an earlier start's
-                                                  iterate where the answer is
-                                                  :data:`SLOWER_BASIN` longer); failing
-                                                  that, full_space from their shortest
-                                                  nearly feasible iterate
-                                                  (:data:`ITERATE_DRIFT`), then as below
+                                                  (dense_sqp scaled, then full_space, from
+                                                  an earlier start's iterate where the
+                                                  answer is :data:`SLOWER_BASIN` longer);
+                                                  failing that, dense_sqp scaled, then
+                                                  full_space, from their shortest nearly
+                                                  feasible iterate (:data:`ITERATE_DRIFT`),
+                                                  then as below
 min_time                                          full_space from each of
                                                   :data:`MIN_TIME_STARTS` (at most
                                                   :data:`MIN_TIME_MAX_ITERATIONS` each),
@@ -84,8 +85,9 @@ MIN_TIME_DENSE_STARTS = ('half_short_first', 'half')
 #: 15 17950.
 MIN_TIME_DENSE_ITERATIONS = (25, 15)
 #: A dense answer longer than this many times an earlier start's last iterate, which meets
-#: every limit to :data:`SLOWER_BASIN_RATIO`, is likely the slower kind of minimum: IPOPT
-#: then runs from that iterate (:func:`.planner.plan`). On the recorded requests it ran 11
+#: every limit to :data:`SLOWER_BASIN_RATIO`, is likely the slower kind of minimum: the
+#: dense SQP scaled by that iterate, or where it fails IPOPT, then runs from there
+#: (:func:`.planner.plan`). Measured with IPOPT alone: on the recorded requests it ran 11
 #: times and 196 are at the reference rather than 189; on 200 4-pose requests taking over
 #: 30 ms into the previous plan, 11 times, IPOPT's iterations 4371 rather than 4768.
 SLOWER_BASIN = 1.3
@@ -94,8 +96,10 @@ SLOWER_BASIN = 1.3
 #: converges at 0.474 s: at 2.0 the request had 0.474 s, and its fixed T at 1.02 x the
 #: reference 3.8 x the reference's jerk integral.
 SLOWER_BASIN_RATIO = 2.5
-#: Where no dense start gives a minimum time, IPOPT's first start is the shortest of their
-#: last iterates that meet every limit to :data:`SLOWER_BASIN_RATIO`: the SQP mostly ended
+#: Where no dense start gives a minimum time, and the dense SQP scaled by it fails too,
+#: IPOPT's first start is the shortest of their last iterates that meet every limit to
+#: :data:`SLOWER_BASIN_RATIO` (the numbers below: IPOPT without the scaled run): the SQP
+#: mostly ended
 #: crawling along its active rows at the optimum's T, a little beyond a limit. Its answer
 #: is kept unless it is over this many times as long as that iterate (IPOPT then left for
 #: another local minimum: 1.33 x the reference on one request); IPOPT's own starts follow.
