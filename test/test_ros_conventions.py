@@ -429,7 +429,11 @@ def test_a_request_as_slow_as_the_last_of_its_size_is_solved_once(tmp_path):
         assert solved > 50 and published < 1.5 * solved, log.read_text()
         assert 'planning again' not in log.read_text()
         # A request of a size not solved before, taking over the running plan, outruns its
-        # lead: it is planned again, and the log says so.
+        # lead: it is planned again, and the log says so. The running plan must have begun
+        # (its lead was foreseen, seconds long): before that, the takeover is its start.
+        begins = plans[-1].header.stamp.sec * 10**9 + plans[-1].header.stamp.nanosec
+        clock = node.get_clock()
+        assert wait_until(lambda: clock.now().nanoseconds > begins + 100_000_000, WAIT, spin)
         publisher.publish(_roll_poses(np.sin(np.linspace(0, 4 * np.pi, 310))))
         assert wait_until(lambda: len(plans) >= 4, WAIT, spin), messages
         assert re.search(r'planning again \(waypoints, 310 waypoints\) with a lead of \d+ '
