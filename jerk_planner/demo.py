@@ -22,6 +22,7 @@ stops both nodes with SIGINT, reads the bag back and prints a summary.
 """
 
 from pathlib import Path
+import time
 
 import numpy as np
 
@@ -130,8 +131,8 @@ def timed_joint_request(names, waypoints, times):
     """Build a JointTrajectory whose every point has its nominal time_from_start (s)."""
     from .ros.messages import duration_message
     message = joint_request(names, waypoints, times[-1])
-    for point, time in zip(message.points, times):
-        point.time_from_start = duration_message(int(round(time * 1e9)))
+    for point, seconds in zip(message.points, times):
+        point.time_from_start = duration_message(int(round(seconds * 1e9)))
     return message
 
 
@@ -141,10 +142,10 @@ def path_request(positions, quaternions, times, frame_id='base_link'):
     from nav_msgs.msg import Path
     message = Path()
     message.header.frame_id = frame_id
-    for pose, time in zip(pose_request(positions, quaternions).poses, times):
+    for pose, seconds in zip(pose_request(positions, quaternions).poses, times):
         stamped = PoseStamped(pose=pose)
         stamped.header.frame_id = frame_id
-        nanoseconds = int(round(time * 1e9))
+        nanoseconds = int(round(seconds * 1e9))
         stamped.header.stamp.sec, stamped.header.stamp.nanosec = divmod(nanoseconds, 10**9)
         message.poses.append(stamped)
     return message
@@ -183,7 +184,6 @@ def stream_poses(client, publisher, messages, cycle):
     collection held the publisher for 330 ms, which ends a stream.
     """
     import gc
-    import time
     clock = client.node.get_clock()
     sent = []
     collecting = gc.isenabled()
@@ -257,17 +257,23 @@ def send_until_acknowledged(client, publisher, message, timeout=DISCOVERY_TIMEOU
     Right after discovery, the publisher may already see the subscriber while the
     subscriber does not yet see the publisher, and a reliable but volatile message can
     then be lost; the planner acknowledges every request at once (or rejects it), so
-    silence means: send again.
+    silence means: send again. The wait doubles from 2 s after each send: on a loaded
+    machine an acknowledgement can come later than 2 s, and a request sent twice is
+    planned twice.
     """
     client.wait(lambda: publisher.get_subscription_count() > 0, timeout,
                 f'the planner to subscribe to {publisher.topic_name}')
     answers = client.acknowledgements + len(client.planner_messages)
-    for _ in range(int(timeout / 2)):
+    deadline = time.monotonic() + timeout
+    wait = 2.0
+    while time.monotonic() < deadline:
         publisher.publish(message)
         if wait_until(lambda: client.acknowledgements + len(client.planner_messages) > answers,
-                      2.0, client.spin):
+                      min(wait, max(deadline - time.monotonic(), 0.0)), client.spin):
             return
-    raise DemoError(f'the planner did not answer a request on {publisher.topic_name}')
+        wait *= 2
+    raise DemoError(f'the planner did not answer a request on {publisher.topic_name} '
+                    f'within {timeout:g} s')
 
 
 def _execute(client, publisher, message, what, plans_before, timeout):
