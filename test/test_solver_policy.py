@@ -123,12 +123,16 @@ def test_parts_between_smooth_via_points_start_at_their_nominal_times(monkeypatc
     assert abs(result.objective - solved.objective) <= tolerance
 
 
-@pytest.mark.parametrize('span', [None, 1])
-def test_from_a_moving_start_the_first_part_spans_two_parts(monkeypatch, span):
-    """100 poses reversing a roll 30 ms into it: 4 gaps alone cannot take the start's motion."""
+def _moving_start_parts_request(monkeypatch, fail_points=None):
+    """
+    100 poses reversing a roll 30 ms into it, planned in parts; the parts' via-point counts.
+
+    ``fail_points``: a part of that many via points is reported infeasible.
+    """
     from jerk_planner.config_files import config_path
     from jerk_planner.core import parts
     from jerk_planner.core.node_requests import roll_poses
+    from jerk_planner.core.planner import PlanStatus
     from jerk_planner.core.planner_settings import PlannerSettings
     from jerk_planner.core.poses import ros_parameters
     from jerk_planner.core.problem_file import read_yaml
@@ -140,17 +144,42 @@ def test_from_a_moving_start_the_first_part_spans_two_parts(monkeypatch, span):
     start = MotionState.of_plan(running, 0.03)
     solved = []
     plan_part = parts.plan
-    monkeypatch.setattr(parts, 'plan', lambda problem, **kwargs: solved.append(
-        (problem.waypoints.shape[0], plan_part(problem, **kwargs))) or solved[-1][1])
-    if span is not None:
-        monkeypatch.setattr(parts, 'MOVING_START_PARTS', span)
+
+    def planned(problem, **kwargs):
+        result = plan_part(problem, **kwargs)
+        if problem.waypoints.shape[0] == fail_points:
+            result = replace(result, status=PlanStatus.INFEASIBLE)
+        solved.append((problem.waypoints.shape[0], result))
+        return result
+    monkeypatch.setattr(parts, 'plan', planned)
     result = plan_request(settings, roll_poses(settings.platform, 0.3, -2.0, 100),
                           start=start, cycle=cycle)
+    return settings, result, solved
+
+
+@pytest.mark.parametrize('span', [None, 1])
+def test_from_a_moving_start_the_first_part_spans_three_parts(monkeypatch, span):
+    """At the 20 ms cycle, 0.2 s: 4 gaps alone cannot take the start's motion."""
+    from jerk_planner.core import parts
+    if span is not None:
+        monkeypatch.setattr(parts, 'MOVING_START_PARTS', span)
+        monkeypatch.setattr(parts, 'MOVING_START_TIME', 0.0)
+    settings, result, solved = _moving_start_parts_request(monkeypatch)
     assert result.feasible and result.converged
     first_points, first = solved[0]
     if span is None:
-        assert first_points == parts.MOVING_START_PARTS * settings.part_size + 1
+        assert settings.instruction_cycle == 0.02
+        assert first_points == 3 * settings.part_size + 1
         assert first.feasible
     else:
         assert first_points == settings.part_size + 1 and not first.feasible
         assert first.iterations > 60
+
+
+def test_an_infeasible_long_first_part_falls_back_to_two_parts(monkeypatch):
+    from jerk_planner.core import parts
+    settings, result, solved = _moving_start_parts_request(
+        monkeypatch, fail_points=3 * 4 + 1)
+    assert settings.part_size == 4 and result.feasible
+    assert [points for points, _ in solved[:3]] == [13, parts.MOVING_START_PARTS * 4 + 1, 5]
+    assert solved[1][1].feasible

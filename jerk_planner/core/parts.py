@@ -23,9 +23,12 @@ C2. Each part keeps its nominal duration, so the path keeps its timing at every 
 A part whose limits cannot hold in its nominal time absorbs the next part, and so on
 until it can; at the end of the path, it absorbs the parts before it instead. Only the
 junctions inside a merged part lose their timing. From a moving start (a replan taking
-over a running plan) the first part spans two parts' gaps at once
-(:data:`MOVING_START_PARTS`): its first part alone mostly cannot take the start's motion
-in its nominal time, and IPOPT took 100-200 iterations to find it infeasible.
+over a running plan) the first part spans at least two parts' gaps
+(:data:`MOVING_START_PARTS`) and 0.2 s (:data:`MOVING_START_TIME`): a first part of one
+part's gaps mostly cannot take the start's motion in its nominal time, and IPOPT took
+100-200 iterations to find it infeasible; the longer span gives the start's motion room
+(a lower jerk integral) and IPOPT fewer iterations. Where IPOPT finds that longer first
+part infeasible, the first part of two parts' gaps is tried before merging goes on.
 
 The junction velocity and acceleration are the paper's Eq. 11-12 boundary conditions. As
 printed those are inconsistent (the middle line of Eq. 11 assigns v_n^1 for every part,
@@ -97,13 +100,35 @@ def _junction_states(problem, times):
     return velocity, acceleration
 
 
-#: How many parts' gaps the first part spans from a moving start. On 20 of the planner
-#: node's 100-pose roll requests in process, each taking over 30 ms into the previous
-#: plan at the 20 ms cycle, the first part of 4 gaps was infeasible in 12: IPOPT's
+#: How many parts' gaps the first part spans at least from a moving start. On 20 of the
+#: planner node's 100-pose roll requests in process, each taking over 30 ms into the
+#: previous plan at the 20 ms cycle, the first part of 4 gaps was infeasible in 12: IPOPT's
 #: iterations 864 rather than 2712 with 2 (p50 48 rather than 123 ms, max 88 rather than
 #: 324), 1881 rather than 4792 taking over at 0.12 s (19 of 20 infeasible); at T = 4 s,
 #: where all 20 were feasible, 2632 rather than 2577 (p50 83 rather than 64 ms).
 MOVING_START_PARTS = 2
+#: From a moving start the first part also reaches at least this far, s of nominal time:
+#: at the 20 ms cycle 3 parts' gaps (0.24 s), at T = 4 s for 100 poses still 2 (0.32 s).
+#: On 40 consecutive 100-pose roll requests at the 20 ms cycle, each taking over 0.05,
+#: 0.08, 0.12 or 0.15 s into the previous plan, in process (against 2 parts' gaps alone):
+#: solver iterations in all 1598, 1806, 2200, 2679 rather than 1703, 2367, 3904, 4263
+#: (solve time 1.9, 2.0, 2.5, 2.9 s rather than 1.6, 2.4, 3.8, 4.2 s); the median jerk
+#: integral 9.5, 18.0, 42.9, 40.5 rather than 60.7, 139.8, 81.6, 68.7 m^2/s^5, as the
+#: start's motion plays out over more gaps; the slowest request 138, 156, 279, 212 rather
+#: than 157, 573, 273, 266 ms. 0.25 and 0.3 s (4 parts) took more iterations than 0.2.
+MOVING_START_TIME = 0.2
+
+
+def _moving_start_span(times, junctions) -> int:
+    """
+    Parts' gaps of the first part from a moving start (:data:`MOVING_START_TIME`).
+
+    ``times`` are the via points' nominal times (s), ``junctions`` the via-point index of
+    every part's start and of the path's end.
+    """
+    reached = np.flatnonzero(times[junctions] >= MOVING_START_TIME)
+    span = int(reached[0]) if reached.size else len(junctions) - 1
+    return min(max(span, MOVING_START_PARTS), len(junctions) - 1)
 
 
 def plan_in_parts(problem: Problem, part_size: int, times=None,
@@ -166,10 +191,16 @@ def plan_in_parts(problem: Problem, part_size: int, times=None,
     parts = []
     starts = []
     first_index = 0
-    first_span = 1 if problem.boundary.starts_at_rest else MOVING_START_PARTS
+    first_span = 1 if problem.boundary.starts_at_rest else _moving_start_span(times, junctions)
     while first_index < end:
         last_index = min(first_index + (first_span if first_index == 0 else 1), end)
         result = solve(first_index, last_index)
+        if not result.feasible and first_index == 0 and first_span > MOVING_START_PARTS:
+            # IPOPT can find the longer first part locally infeasible where the shorter one
+            # is solved: merged on, one such request grew to 34 intervals and took 1.9 s.
+            shorter = solve(0, MOVING_START_PARTS)
+            if shorter.feasible:
+                result, last_index = shorter, MOVING_START_PARTS
         while not result.feasible and last_index < end:
             last_index += 1
             result = solve(first_index, last_index)
