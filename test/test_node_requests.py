@@ -197,18 +197,31 @@ def test_where_no_dense_start_gives_a_minimum_ipopt_starts_from_the_shortest_nea
 
 
 def test_a_dense_minimum_time_beyond_the_feasible_start_is_dropped(recorded, monkeypatch):
-    """Request 195 from 12 + 28 iterations: the restarted SQP converges at T = 1.3e10 s."""
+    """
+    Request 195: restarted from an unconverged iterate, the SQP converged at T = 1.3e10 s.
+
+    It did with 12 + 28 iterations on one CPU and not on another (round-off), so the
+    answer is made here: the first dense start returns it, and the plan drops it.
+    """
     from jerk_planner.core import planner
-    from jerk_planner.core.solvers.sqp import IntervalModel
+    from jerk_planner.core.solvers.sqp import IntervalModel, SqpResult
     problem = recorded[195]
-    monkeypatch.setattr(planner, 'MIN_TIME_DENSE_ITERATIONS', (12, 28))
     model = IntervalModel(problem)
     starts = planner._minimum_time_starts(model, lambda: planner._feasible_start(model))
-    found, _ = planner._minimum_time_dense(model, starts['half_short_first'](), SolverOptions())
-    assert found is not None and found[0].sum() > 1e6
-    assert planner._beyond_feasible_start(found[0], starts)
+    far = starts['feasible']() * 1e10
+    assert planner._beyond_feasible_start(far, starts)
     assert not planner._beyond_feasible_start(minimum_time_intervals(problem), starts)
+    dense = planner._minimum_time_dense
+    calls = []
+
+    def far_first(model, start, options, scaled=False):
+        calls.append(start)
+        if len(calls) == 1:
+            return (far, SqpResult(far, True, 40, 'converged far off', 'dense_sqp')), far
+        return dense(model, start, options, scaled)
+    monkeypatch.setattr(planner, '_minimum_time_dense', far_first)
     result = plan(problem)
+    assert len(calls) > 1
     assert result.feasible and result.execution_time < starts['scaled']().sum()
 
 

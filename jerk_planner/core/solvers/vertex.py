@@ -48,6 +48,8 @@ STEPS = 4
 HALVINGS = 5
 #: Rows within this much of their limit count as active in :func:`stationarity`.
 STATIONARITY_BAND = 1e-4
+#: The moved point's worst ratio is at least 1 - ON_LIMIT x margin.
+ON_LIMIT = 2
 
 
 def onto_active_rows(model: IntervalModel, intervals, margin: float) -> np.ndarray:
@@ -56,15 +58,18 @@ def onto_active_rows(model: IntervalModel, intervals, margin: float) -> np.ndarr
 
     Each step is the least-norm solution of the linearised rows, truncated at
     :data:`SINGULAR_CUTOFF`, so that it does not move along the directions in which T is
-    flat, halved until the worst ratio decreases (at most
-    :data:`HALVINGS` times); stops once every limit holds or no step helps.
+    flat, halved (at most :data:`HALVINGS` times) until the worst ratio decreases, or,
+    once every limit holds, until it rises and every limit still holds; stops at most
+    :data:`ON_LIMIT` x ``margin`` inside the worst limit (a minimum time has a limit
+    active), or where no step helps. A step that ended every limit's excess had left
+    recorded node request 177 3.1e-6 inside its jerk limit on one CPU.
     """
     problem = model.problem
     h = np.maximum(np.asarray(intervals, dtype=float), problem.min_interval)
     ratios = limit_ratios(model.spline(h), problem.limits)
     for _ in range(STEPS):
         current = np.abs(ratios).max()
-        if current <= 1.0:
+        if 1 - ON_LIMIT * margin <= current <= 1.0:
             break
         spline, sensitivity = model.sensitivity(h)
         active = np.abs(ratios) > 1 - ACTIVE_BAND
@@ -74,7 +79,8 @@ def onto_active_rows(model: IntervalModel, intervals, margin: float) -> np.ndarr
         for _ in range(HALVINGS + 1):
             trial = np.maximum(h + step, problem.min_interval)
             trial_ratios = limit_ratios(model.spline(trial), problem.limits)
-            if np.abs(trial_ratios).max() < current:
+            worst = np.abs(trial_ratios).max()
+            if worst < current if current > 1.0 else current < worst <= 1.0:
                 break
             step = step / 2
         else:
