@@ -229,6 +229,26 @@ def test_extend_time_plans_a_short_request_at_its_minimum_time():
     assert_within_limits_on_samples(result)
 
 
+def test_an_extended_request_counts_the_iterations_of_every_solve(monkeypatch):
+    """The minimum time, the fixed T and any polish: the node reports them as one request."""
+    from jerk_planner.core import request
+    settings = PlannerSettings.from_parameters({
+        'joint_names': ['a'], 'limits.velocity': [0.385], 'limits.acceleration': [3.0],
+        'limits.jerk': [40.0], 'on_infeasible': 'extend_time'})
+    start = MotionState(BRAKING.waypoints[0], BRAKING.boundary.start_velocity,
+                        BRAKING.boundary.start_acceleration)
+    solves = []
+
+    def counted(*args, **kwargs):
+        solves.append(plan(*args, **kwargs))
+        return solves[-1]
+    monkeypatch.setattr(request, 'plan', counted)
+    result = plan_request(settings, BRAKING.waypoints[1:], start=start, cycle=0.02)
+    assert result.feasible and result.message.startswith('extended T')
+    assert len(solves) >= 2 and solves[0].iterations > 0
+    assert result.iterations == sum(solve.iterations for solve in solves)
+
+
 def test_a_long_path_is_solved_to_its_optimum_not_to_ipopts_acceptable_level():
     """Solved again from its own answer, the 201-pose roll finds no lower jerk integral."""
     geometry = load_platform(config_path('stewart_platform.yaml'))

@@ -157,8 +157,9 @@ def plan_request(settings, waypoints, requested_time=None, start: MotionState = 
     Plan
         ``OK`` and verified, or not ``OK`` with the reason in its message. With
         ``on_infeasible = extend_time`` an infeasible T is replaced by the minimum
-        feasible T, and the message says so. Its ``solve_time_s`` is the whole request's,
-        every solve it took included (a minimum time solved first, then the fixed T).
+        feasible T, and the message says so. Its ``solve_time_s`` and ``iterations`` are
+        the whole request's, every solve it took included (a minimum time solved first,
+        then the fixed T).
 
     """
     started = time.perf_counter()
@@ -274,14 +275,17 @@ def _plan_or_extend(problem, settings, options, times):
     result = _solve(problem, settings, replace(options, diagnose_infeasible=False), times,
                     None if fastest is None or not fastest.feasible
                     else fastest.spline.intervals)
+    earlier = 0 if fastest is None else fastest.iterations
     if result.status is not PlanStatus.INFEASIBLE:
-        return result
+        return replace(result, iterations=earlier + result.iterations)
     if fastest is None:
         fastest = _fastest(free, options)
     if not fastest.feasible:
-        return replace(result, message=f'{result.message}; no feasible T found to extend '
-                                       f'to: {fastest.message}')
-    return _extended(free, settings, options, fastest)
+        return replace(result, iterations=result.iterations + fastest.iterations,
+                       message=f'{result.message}; no feasible T found to extend '
+                               f'to: {fastest.message}')
+    extended = _extended(free, settings, options, fastest)
+    return replace(extended, iterations=result.iterations + extended.iterations)
 
 
 def _fastest(problem, options):
@@ -303,20 +307,23 @@ def _extended(problem, settings, options, fastest):
     duration = problem.execution_time
     minimum = fastest.execution_time
     extended = max(_round_up(minimum, settings.servo_period), duration)
+    iterations = fastest.iterations
     if math.isclose(extended, minimum, rel_tol=0, abs_tol=1e-12):
         retry = _polished(replace(problem, execution_time=extended), options, fastest)
+        iterations += retry.iterations
     else:
         while True:
             retry = plan(replace(problem, execution_time=extended),
                          initial_intervals=fastest.spline.intervals, options=options)
+            iterations += retry.iterations
             if retry.feasible or extended > 4 * minimum or options.should_stop:
                 break
             extended = _round_up(extended * 1.01, settings.servo_period)
     if extended == duration:
-        return replace(retry, min_feasible_time=minimum)
+        return replace(retry, min_feasible_time=minimum, iterations=iterations)
     return replace(retry, message=f'extended T from {duration:g} s to {extended:g} s '
                                   f'(minimum feasible): {retry.message}',
-                   min_feasible_time=minimum)
+                   min_feasible_time=minimum, iterations=iterations)
 
 
 def _polished(problem, options, fastest):
@@ -328,6 +335,7 @@ def _polished(problem, options, fastest):
     kept = evaluate(problem, fastest.spline.intervals)
     v, a, j = kept.peak_ratios
     return replace(kept, solver=fastest.solver, converged=fastest.converged,
+                   iterations=retry.iterations,
                    message=f'fixed_time T={problem.execution_time:g} s at the minimum-time '
                            f'intervals ({retry.solver} did not lower their jerk integral), '
                            f'peak ratios v {v:.3f}, a {a:.3f}, j {j:.3f}')
