@@ -316,11 +316,19 @@ def test_a_longer_t_than_the_minimum_from_a_moving_start_is_not_said_to_be_feasi
     assert 'iteration budget' not in result.message
 
 
-@pytest.mark.parametrize('index, later', [(4, True), (10, True), (1, False)])
-def test_a_minimum_time_reaches_the_servo_grid_stretching_all_but_its_first_interval(
-        recorded, monkeypatch, index, later):
-    """From a moving start the uniform stretch breaks a limit; keeping h_0 holds on 4, 10."""
+@pytest.mark.parametrize('index, way', [(4, 'later'), (10, 'later'), (1, 'moved'),
+                                        (1, 'solved')])
+def test_a_minimum_time_reaches_the_servo_grid_without_a_solve(
+        recorded, monkeypatch, index, way):
+    """
+    From a moving start the uniform stretch breaks a limit.
+
+    Keeping h_0 holds on 4 and 10; on 1 that breaks one too, and a step that keeps T
+    moves the stretched intervals within the limits. Without that step, a jerk optimum
+    at the grid's T is solved.
+    """
     from jerk_planner.core import planner
+    from jerk_planner.core.solvers import vertex
     from jerk_planner.core.solvers.sqp import IntervalModel
     problem = recorded[index]
     model = IntervalModel(problem)
@@ -328,14 +336,21 @@ def test_a_minimum_time_reaches_the_servo_grid_stretching_all_but_its_first_inte
     grid = np.ceil(minimum.sum() / problem.servo_period) * problem.servo_period
     assert not planner._exactly_feasible(model.spline(minimum * grid / minimum.sum()),
                                          problem)
+    later = minimum.copy()
+    later[1:] *= (grid - later[0]) / later[1:].sum()
+    assert planner._exactly_feasible(model.spline(later), problem) == (way == 'later')
     solves = []
     fixed_time = planner._solve_fixed_time
     monkeypatch.setattr(planner, '_solve_fixed_time',
                         lambda *args: solves.append(args[1]) or fixed_time(*args))
+    if way == 'solved':
+        monkeypatch.setattr(vertex, 'within_limits_at_time', lambda *args: None)
     result = plan(problem)
     assert result.feasible and result.execution_time == pytest.approx(grid, abs=1e-12)
-    if later:
+    if way == 'later':
         assert not solves and result.intervals[0] == minimum[0]
+    elif way == 'moved':
+        assert not solves and result.intervals.sum() == pytest.approx(grid, abs=1e-12)
     else:
         assert solves[0] == pytest.approx(grid)
 

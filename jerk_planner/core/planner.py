@@ -1022,11 +1022,18 @@ def _on_servo_grid(model, intervals, options):
     intervals are stretched to the next multiple of the period. Where that breaks a limit
     (a moving start or end does not scale with time), all but the first, virtual, interval
     are stretched instead, so that the start's motion plays out as at the minimum; where
-    that breaks one too, the jerk optimum at that T is solved, and then at each of the next
-    :data:`GRID_STEPS` periods. Returns ``intervals`` itself when none of these meets every
-    limit. On the 200 recorded node requests and 200 taking over 30 ms into the previous
-    plan, the uniform stretch holds on 296 of 400 and the later one on 72 of the other 104,
-    each solve there having taken 9 ms on average (up to 40, with IPOPT).
+    that breaks one too, least-norm steps that keep T move the uniformly stretched
+    intervals within the limits (:func:`.vertex.within_limits_at_time`); failing that, the
+    jerk optimum at that T is solved, and then at each of the next :data:`GRID_STEPS`
+    periods. Returns ``intervals`` itself when none of these meets every limit. On the 200
+    recorded node requests and 200 taking over 30 ms into the previous plan, the uniform
+    stretch holds on 296 of 400 and the later one on 72 of the other 104, each solve there
+    having taken 9 ms on average (up to 40, with IPOPT). Of the solves left, the steps
+    replace 8 of 8 on the recorded requests (solver iterations 4498 rather than 4628) and
+    7 of 12 on 200 4-pose requests taking over 30 ms into the previous plan (12570 rather
+    than 13167; p99 76 rather than 97 ms as the node plans them, :func:`.request.plan_request`),
+    the same T on all; the jerk integral is up to 6 % higher on 6 of those 200, where the
+    solved jerk optimum had been the plan.
     """
     problem = model.problem
     period = problem.servo_period
@@ -1040,6 +1047,9 @@ def _on_servo_grid(model, intervals, options):
         later[1:] *= (duration - later[0]) / later[1:].sum()
         if _exactly_feasible(model.spline(later), problem):
             return later
+        moved = vertex.within_limits_at_time(model, stretched, SOLVER_MARGIN)
+        if moved is not None and _exactly_feasible(model.spline(moved), problem):
+            return moved
         if options.should_stop:
             break
         solved = _solve_fixed_time(model, duration, stretched, options).x * duration

@@ -50,6 +50,8 @@ HALVINGS = 5
 STATIONARITY_BAND = 1e-4
 #: The moved point's worst ratio is at least 1 - ON_LIMIT x margin.
 ON_LIMIT = 2
+#: Steps of :func:`within_limits_at_time`.
+GRID_STEPS = 10
 
 
 def onto_active_rows(model: IntervalModel, intervals, margin: float) -> np.ndarray:
@@ -87,6 +89,45 @@ def onto_active_rows(model: IntervalModel, intervals, margin: float) -> np.ndarr
             break
         h, ratios = trial, trial_ratios
     return h
+
+
+def within_limits_at_time(model: IntervalModel, intervals, margin: float):
+    """
+    Return intervals (s) of the same T as ``intervals`` that meet every limit, or None.
+
+    As :func:`onto_active_rows`, but each step keeps T: it is the least-norm solution of
+    the linearised near-active rows (aimed at 1 - 10 x margin) among the steps whose
+    intervals sum to 0. For minimum-time intervals stretched onto the servo grid (a few
+    tenths of a millisecond longer, a limit a little beyond), where a jerk optimum at that
+    T was solved otherwise.
+    """
+    problem = model.problem
+    h = np.maximum(np.asarray(intervals, dtype=float), problem.min_interval)
+    duration = h.sum()
+    # An orthonormal basis of the steps that keep T.
+    keep_time = np.linalg.svd(np.ones((1, h.size)))[2][1:].T
+    ratios = limit_ratios(model.spline(h), problem.limits)
+    for _ in range(GRID_STEPS):
+        current = np.abs(ratios).max()
+        if current <= 1.0:
+            return h
+        spline, sensitivity = model.sensitivity(h)
+        active = np.abs(ratios) > 1 - ACTIVE_BAND
+        jacobian = limit_ratio_jacobian(spline, sensitivity, problem.limits)[active]
+        target = np.sign(ratios[active]) * (1 - 10 * margin) - ratios[active]
+        step = keep_time @ np.linalg.lstsq(jacobian @ keep_time, target,
+                                           rcond=SINGULAR_CUTOFF)[0]
+        for _ in range(HALVINGS + 1):
+            trial = np.maximum(h + step, problem.min_interval)
+            trial *= duration / trial.sum()
+            trial_ratios = limit_ratios(model.spline(trial), problem.limits)
+            if np.abs(trial_ratios).max() < current:
+                break
+            step = step / 2
+        else:
+            return None
+        h, ratios = trial, trial_ratios
+    return h if np.abs(ratios).max() <= 1.0 else None
 
 
 def stationarity(model: IntervalModel, intervals) -> float:
