@@ -241,12 +241,17 @@ def test_an_extended_request_counts_the_iterations_of_every_solve(monkeypatch):
 
     def counted(*args, **kwargs):
         solves.append(plan(*args, **kwargs))
+        caps.append(kwargs['options'].max_iterations)
         return solves[-1]
+    caps = []
     monkeypatch.setattr(request, 'plan', counted)
     result = plan_request(settings, BRAKING.waypoints[1:], start=start, cycle=0.02)
     assert result.feasible and result.message.startswith('extended T')
     assert len(solves) >= 2 and solves[0].iterations > 0
     assert result.iterations == sum(solve.iterations for solve in solves)
+    # At the minimum T itself the jerk integral is only polished, within its cap.
+    assert result.execution_time == solves[0].execution_time
+    assert caps[-1] == request.POLISH_ITERATIONS
 
 
 def test_a_long_path_is_solved_to_its_optimum_not_to_ipopts_acceptable_level():

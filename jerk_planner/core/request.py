@@ -300,9 +300,9 @@ def _extended(problem, settings, options, fastest):
     That T is rounded up to the servo period (and raised by 1 % steps while the limits do
     not hold there); the minimum-time intervals start the fixed-time solve. At the minimum
     T itself (on the servo grid, where those intervals meet every limit) only the first
-    solver of the policy polishes them: where it fails, IPOPT would take some 30 ms to
-    lower the jerk integral by about 1 % (median of the recorded node requests), so the
-    minimum-time intervals are the plan.
+    solver of the policy polishes them, within :data:`POLISH_ITERATIONS`: where it fails,
+    IPOPT would take some 30 ms to lower the jerk integral by about 1 % (median of the
+    recorded node requests), so the minimum-time intervals are the plan.
     """
     duration = problem.execution_time
     minimum = fastest.execution_time
@@ -326,10 +326,21 @@ def _extended(problem, settings, options, fastest):
                    min_feasible_time=minimum, iterations=iterations)
 
 
+#: Iteration cap of the jerk optimum at the minimum T (:func:`_polished`). On 200 4-pose
+#: requests taking over 30 ms into the previous plan, the dense SQP lowered the jerk
+#: integral of 99 (by 1.6 % at the median, 5 % at most) in 7 iterations at the median and
+#: 38 at most, and ran to its cap of 40 on most of the other 101. With 15: 88 lowered, the
+#: request's iterations 10385 rather than 12570, p50 10.2 rather than 11.1 ms; taking over
+#: at 60 ms, 7972 rather than 10197, p50 8.2 rather than 9.3 ms, the median jerk integral
+#: 0.2 % higher (with 10, no faster).
+POLISH_ITERATIONS = 15
+
+
 def _polished(problem, options, fastest):
     """Return the jerk optimum from the minimum-time intervals at their own T, or them."""
     retry = plan(problem, initial_intervals=fastest.spline.intervals,
-                 options=replace(options, fall_back=False, diagnose_infeasible=False))
+                 options=replace(options, fall_back=False, diagnose_infeasible=False,
+                                 max_iterations=POLISH_ITERATIONS))
     if retry.feasible and retry.converged:
         return retry
     kept = evaluate(problem, fastest.spline.intervals)
