@@ -423,11 +423,12 @@ def test_a_request_as_slow_as_the_last_of_its_size_is_solved_once(tmp_path):
         log = next(tmp_path.glob('planner_*.log'))
         pattern = (r'published \(waypoints\) ([0-9.]+) ms after the request arrived '
                    r'\(solved in ([0-9.]+) ms')
-        assert wait_until(lambda: len(re.findall(pattern, log.read_text())) >= 3, WAIT, spin)
+        assert wait_until(lambda: len(re.findall(pattern, log.read_text())) >= 3, WAIT,
+                          spin), log.read_text()
         published, solved = map(float, re.findall(pattern, log.read_text())[-1])
         # Solved twice, it would be published after about twice its solve.
         assert solved > 50 and published < 1.5 * solved, log.read_text()
-        assert 'planning again' not in log.read_text()
+        assert 'planning again' not in log.read_text(), log.read_text()
         # A request of a size not solved before, taking over the running plan, outruns its
         # lead: it is planned again, and the log says so. The running plan must have begun
         # (its lead was foreseen, seconds long): before that, the takeover is its start.
@@ -435,7 +436,7 @@ def test_a_request_as_slow_as_the_last_of_its_size_is_solved_once(tmp_path):
         clock = node.get_clock()
         assert wait_until(lambda: clock.now().nanoseconds > begins + 100_000_000, WAIT, spin)
         publisher.publish(_roll_poses(np.sin(np.linspace(0, 4 * np.pi, 310))))
-        assert wait_until(lambda: len(plans) >= 4, WAIT, spin), messages
+        assert wait_until(lambda: len(plans) >= 4, WAIT, spin), (messages, log.read_text())
         assert re.search(r'planning again \(waypoints, 310 waypoints\) with a lead of \d+ '
                          r'ms: the solve took [0-9.]+ ms', log.read_text()), log.read_text()
 
