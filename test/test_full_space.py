@@ -23,9 +23,10 @@ from jerk_planner.core.planner import (evaluate, plan, PlanStatus, proportional_
 from jerk_planner.core.planner_settings import PlannerSettings
 from jerk_planner.core.poses import load_platform, roll_trajectory, ros_parameters
 from jerk_planner.core.problem import Boundary, Limits, Mode, Problem
-from jerk_planner.core.problem_file import read_yaml
+from jerk_planner.core.problem_file import load_problem, read_yaml
 from jerk_planner.core.request import MotionState, plan_request
 from jerk_planner.core.solvers import full_space
+from jerk_planner.core.solvers.policy import for_parts
 from jerk_planner.core.solvers.sqp import SolverOptions
 from jerk_planner.core.spline import solve_spline
 from jerk_planner.core.stewart import check_reachable
@@ -252,6 +253,28 @@ def test_an_extended_request_counts_the_iterations_of_every_solve(monkeypatch):
     # At the minimum T itself the jerk integral is only polished, within its cap.
     assert result.execution_time == solves[0].execution_time
     assert caps[-1] == request.POLISH_ITERATIONS
+
+
+def test_ipopt_finds_a_part_that_cannot_meet_its_junctions_infeasible_soon(monkeypatch):
+    """With expect_infeasible_problem, in about half the iterations (the part is merged)."""
+    from pathlib import Path
+    problem = load_problem(Path(__file__).parent / 'data' / 'infeasible_part.yaml')
+    start = np.array([0.0017529438143450982, 0.0017529438143450982, 0.003153846038381314,
+                      0.003153846038381314, 0.001576923019190657, 0.001576923019190657])
+    options = for_parts(SolverOptions())
+    found = plan(problem, initial_intervals=start, options=options)
+    assert found.status is PlanStatus.INFEASIBLE
+    try:
+        monkeypatch.setattr(full_space, 'IPOPT_OPTIONS', {})
+        full_space._solver.cache_clear()
+        plain = plan(problem, initial_intervals=start, options=options)
+    finally:
+        monkeypatch.undo()
+        full_space._solver.cache_clear()
+    assert plain.status is PlanStatus.INFEASIBLE
+    print(f'IPOPT found the part infeasible in {found.iterations} iterations, '
+          f'{plain.iterations} without expect_infeasible_problem')
+    assert found.iterations < 0.7 * plain.iterations
 
 
 def test_a_long_path_is_solved_to_its_optimum_not_to_ipopts_acceptable_level():

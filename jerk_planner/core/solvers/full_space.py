@@ -55,6 +55,16 @@ from ..spline import KnotSpline
 #: Up to this many intervals the solver's functions are expanded into scalar expressions
 #: (casadi SX), whose calls cost less than the MX ones of the mapped intervals.
 EXPAND_MAX_INTERVALS = 16
+#: IPOPT's options beyond its defaults. ``expect_infeasible_problem`` calls the
+#: restoration phase sooner and leaves it only with a larger reduction of the constraint
+#: violation: a part of a long path that cannot take its junction states in its nominal
+#: time (:mod:`.parts`, merged then) is found so in fewer iterations. On 40 consecutive
+#: 100-pose requests at T = 4 s taking over 50 or 150 ms into the previous plan, in
+#: process: IPOPT's iterations 4267 and 4410 rather than 6464 and 6447, p90 124 and 144
+#: rather than 214 and 227 ms, the same plans. On the recorded node requests (minimum time,
+#: and fixed T at 1.02 x the minimum) 4468 and 5563 iterations rather than 4498 and 5668,
+#: the same T and objectives; random paths of 30-300 via points take the same iterations.
+IPOPT_OPTIONS = {'ipopt.expect_infeasible_problem': 'yes'}
 #: IPOPT's status when it stopped at its acceptable tolerance, not its tolerance.
 ACCEPTABLE = 'Solved_To_Acceptable_Level'
 #: IPOPT's status when its deadline stopped it.
@@ -197,7 +207,7 @@ def _solver(interval_count: int, joint_count: int, max_iterations: int, toleranc
     deadline = _deadline_callback(variable_count, row_count)
     options = {'print_time': False, 'expand': expand, 'ipopt.print_level': 0,
                'ipopt.sb': 'yes', 'ipopt.max_iter': max_iterations, 'ipopt.tol': tolerance,
-               'iteration_callback': deadline, **derivatives}
+               'iteration_callback': deadline, **IPOPT_OPTIONS, **derivatives}
     nlp = {'x': x, 'p': p, 'f': f, 'g': g}
     return ca.nlpsol('jerk_full_space', 'ipopt', nlp, options), deadline
 
