@@ -73,21 +73,12 @@ def onto_active_rows(model: IntervalModel, intervals, margin: float) -> np.ndarr
         current = np.abs(ratios).max()
         if 1 - ON_LIMIT * margin <= current <= 1.0:
             break
-        spline, sensitivity = model.sensitivity(h)
-        active = np.abs(ratios) > 1 - ACTIVE_BAND
-        jacobian = limit_ratio_jacobian(spline, sensitivity, problem.limits)[active]
-        target = np.sign(ratios[active]) * (1 - margin) - ratios[active]
-        step = np.linalg.lstsq(jacobian, target, rcond=SINGULAR_CUTOFF)[0]
-        for _ in range(HALVINGS + 1):
-            trial = np.maximum(h + step, problem.min_interval)
-            trial_ratios = limit_ratios(model.spline(trial), problem.limits)
-            worst = np.abs(trial_ratios).max()
-            if worst < current if current > 1.0 else current < worst <= 1.0:
-                break
-            step = step / 2
-        else:
+        moved = _halved(model, h, _least_norm_step(model, h, ratios, 1 - margin),
+                        lambda worst: worst < current if current > 1.0
+                        else current < worst <= 1.0)
+        if moved is None:
             break
-        h, ratios = trial, trial_ratios
+        h, ratios = moved
     return h
 
 
@@ -111,23 +102,46 @@ def within_limits_at_time(model: IntervalModel, intervals, margin: float):
         current = np.abs(ratios).max()
         if current <= 1.0:
             return h
-        spline, sensitivity = model.sensitivity(h)
-        active = np.abs(ratios) > 1 - ACTIVE_BAND
-        jacobian = limit_ratio_jacobian(spline, sensitivity, problem.limits)[active]
-        target = np.sign(ratios[active]) * (1 - 10 * margin) - ratios[active]
-        step = keep_time @ np.linalg.lstsq(jacobian @ keep_time, target,
-                                           rcond=SINGULAR_CUTOFF)[0]
-        for _ in range(HALVINGS + 1):
-            trial = np.maximum(h + step, problem.min_interval)
-            trial *= duration / trial.sum()
-            trial_ratios = limit_ratios(model.spline(trial), problem.limits)
-            if np.abs(trial_ratios).max() < current:
-                break
-            step = step / 2
-        else:
+        step = _least_norm_step(model, h, ratios, 1 - 10 * margin, keep_time)
+        moved = _halved(model, h, step, lambda worst: worst < current, duration)
+        if moved is None:
             return None
-        h, ratios = trial, trial_ratios
+        h, ratios = moved
     return h if np.abs(ratios).max() <= 1.0 else None
+
+
+def _least_norm_step(model, h, ratios, aim, basis=None):
+    """
+    Return the least-norm step (s) that moves the near-active rows to ``aim`` (linearised).
+
+    Truncated at :data:`SINGULAR_CUTOFF`; within the span of ``basis``'s columns if given.
+    """
+    spline, sensitivity = model.sensitivity(h)
+    active = np.abs(ratios) > 1 - ACTIVE_BAND
+    jacobian = limit_ratio_jacobian(spline, sensitivity, model.problem.limits)[active]
+    target = np.sign(ratios[active]) * aim - ratios[active]
+    if basis is None:
+        return np.linalg.lstsq(jacobian, target, rcond=SINGULAR_CUTOFF)[0]
+    return basis @ np.linalg.lstsq(jacobian @ basis, target, rcond=SINGULAR_CUTOFF)[0]
+
+
+def _halved(model, h, step, accept, duration=None):
+    """
+    Return the intervals and ratios of ``h + step``, the step halved until ``accept``.
+
+    ``accept`` takes the worst ratio; at most :data:`HALVINGS` halvings, else None. With
+    ``duration``, each trial is scaled back to that T.
+    """
+    problem = model.problem
+    for _ in range(HALVINGS + 1):
+        trial = np.maximum(h + step, problem.min_interval)
+        if duration is not None:
+            trial *= duration / trial.sum()
+        ratios = limit_ratios(model.spline(trial), problem.limits)
+        if accept(np.abs(ratios).max()):
+            return trial, ratios
+        step = step / 2
+    return None
 
 
 def stationarity(model: IntervalModel, intervals) -> float:
