@@ -40,7 +40,7 @@ def _reference(names, frame, stamp_ns, offsets, q, v, a, effort=None):
 
 @pytest.mark.parametrize('points, joints, frame', [(1, 1, ''), (3, 6, 'base_link'),
                                                    (5, 2, 'x'), (4, 3, 'odd_fr'),
-                                                   (17, 7, 'world')])
+                                                   (17, 7, 'world'), (4001, 6, 'base_link')])
 def test_bytes_equal_rosbags_and_decode_with_rclpy(points, joints, frame):
     rng = np.random.default_rng(points * 10 + joints)
     q, v, a = rng.normal(size=(3, points, joints))
@@ -53,6 +53,14 @@ def test_bytes_equal_rosbags_and_decode_with_rclpy(points, joints, frame):
     assert list(message.joint_names) == names and message.header.frame_id == frame
     np.testing.assert_array_equal([p.accelerations for p in message.points], a)
     assert message.points[-1].time_from_start.sec == offsets[-1] // 10**9
+
+
+def test_a_trajectory_without_points_equals_rosbags():
+    data = encode_joint_trajectory(['a', 'bb'], 'base_link', 5, np.zeros(0, dtype=np.int64),
+                                   *np.zeros((3, 0, 2)))
+    assert data == _reference(['a', 'bb'], 'base_link', 5, np.zeros(0, dtype=np.int64),
+                              *np.zeros((3, 0, 2)))
+    assert len(deserialize_message(data, JointTrajectory).points) == 0
 
 
 @pytest.mark.parametrize('points, joints, frame', [(1, 1, ''), (2, 6, 'base_link'),

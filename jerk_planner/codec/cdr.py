@@ -16,10 +16,10 @@
 CDR encoding and decoding of ``trajectory_msgs/JointTrajectory`` straight from numpy arrays.
 
 A 10 s plan at 1 ms has 10,001 points; building them as rclpy message objects and
-serializing takes about 170 ms, this about 1 ms. Reading one back through rclpy (or
-rosbags) objects takes 3 ms for 300 points and 29 ms for 4,001, which kept the mock
-servo's executor from its 1 kHz steps under a stream of plans; decoding here reads the
-arrays in place. The layout is plain little-endian CDR (XCDR1, as rmw_fastrtps and
+serializing takes about 40 times as long as this (docs/benchmark.md). Reading one back
+through rclpy (or rosbags) objects takes 3 ms for 300 points and 29 ms for 4,001, which
+kept the mock servo's executor from its 1 kHz steps under a stream of plans; decoding
+here reads the arrays in place. The layout is plain little-endian CDR (XCDR1, as rmw_fastrtps and
 rosbag2 use): 4-byte encapsulation header, then each field aligned to its own size
 relative to the start of the data. The tests check it byte for byte against rosbags'
 serializer and read it back with rclpy and mcap_ros2.
@@ -60,6 +60,29 @@ def _point_layout(start, joints):
     return offsets, effort, duration, duration + 8
 
 
+def _point_starts(first, count, joints, layouts):
+    """
+    Return where each of ``count`` points starts (bytes) and where the last one ends.
+
+    A point's length depends only on where it starts modulo 8 (its doubles' alignment), so
+    the lengths repeat with the start's parity: the cycle of at most 8 parities is found
+    once (``layouts`` receives their :func:`_point_layout`) and tiled over the points.
+    """
+    lengths, seen = [], {}
+    parity = first % 8
+    while parity not in seen:
+        seen[parity] = len(lengths)
+        layouts[parity] = _point_layout(parity, joints)
+        lengths.append(layouts[parity][3] - parity)
+        parity = (parity + lengths[-1]) % 8
+    prefix, cycle = lengths[:seen[parity]], lengths[seen[parity]:]
+    repeats = -(-max(count - len(prefix), 0) // len(cycle))
+    lengths = np.array(prefix + cycle * repeats, dtype=np.int64)[:count]
+    ends = first + np.cumsum(lengths)
+    starts = np.concatenate([[first], ends[:-1]]) if count else ends
+    return starts, int(ends[-1]) if count else first
+
+
 def encode_joint_trajectory(names, frame_id, stamp_ns, offsets_ns, positions, velocities,
                             accelerations) -> bytes:
     """
@@ -92,15 +115,8 @@ def encode_joint_trajectory(names, frame_id, stamp_ns, offsets_ns, positions, ve
     end = _align(len(head), 4)
     head += b'\x00' * (end - len(head))
     head += np.uint32(count).tobytes()
-    starts = np.empty(count, dtype=np.int64)
     layouts = {}
-    offset = len(head)
-    for index in range(count):
-        starts[index] = offset
-        parity = offset % 8
-        if parity not in layouts:
-            layouts[parity] = _point_layout(parity, joints)
-        offset += layouts[parity][3] - parity
+    starts, offset = _point_starts(len(head), count, joints, layouts)
     total = _align(offset, 8)
     body = np.zeros(total, dtype=np.uint8)
     body[:len(head)] = np.frombuffer(bytes(head), dtype=np.uint8)
