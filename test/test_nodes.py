@@ -21,6 +21,7 @@ from pathlib import Path
 import time
 
 from jerk_planner.bags.bag import read_messages
+from jerk_planner.codec.trajectory_messages import time_nanoseconds
 from jerk_planner.config_files import config_path
 from jerk_planner.core.poses import load_platform, poses_from_mapping
 from jerk_planner.core.problem_file import read_yaml
@@ -59,16 +60,11 @@ def nodes(tmp_path_factory):
         assert geometry.stroke_min <= positions.min() and positions.max() <= geometry.stroke_max
 
 
-def _stamp_ns(message):
-    return message.header.stamp.sec * 10**9 + message.header.stamp.nanosec
-
-
 def _points(message):
     positions = np.array([p.positions for p in message.points])
     velocities = np.array([p.velocities for p in message.points])
     accelerations = np.array([p.accelerations for p in message.points])
-    offsets = np.array([p.time_from_start.sec * 10**9 + p.time_from_start.nanosec
-                        for p in message.points])
+    offsets = np.array([time_nanoseconds(p.time_from_start) for p in message.points])
     return positions, velocities, accelerations, offsets
 
 
@@ -224,7 +220,7 @@ def test_anchored_timing_keeps_via_points_on_their_nominal_times(nodes):
 
 def _wait_until_executed(nodes, plan):
     """Wait on the ROS clock until ``plan`` has ended (the servo's status may be stale)."""
-    end = _stamp_ns(plan) + _points(plan)[3][-1] + 50_000_000
+    end = time_nanoseconds(plan.header.stamp) + _points(plan)[3][-1] + 50_000_000
     clock = nodes.client.node.get_clock()
     nodes.client.wait(lambda: clock.now().nanoseconds > end, WAIT, 'the plan to end')
 
@@ -278,7 +274,7 @@ def test_pose_stream_is_planned_over_a_receding_horizon(nodes):
         np.testing.assert_allclose(plan.points[-1].velocities, 0, atol=1e-12)
         np.testing.assert_allclose(plan.points[-1].accelerations, 0, atol=1e-9)
     for before, after in zip(plans[:-1], plans[1:]):
-        switch = _stamp_ns(after) - _stamp_ns(before)
+        switch = time_nanoseconds(after.header.stamp) - time_nanoseconds(before.header.stamp)
         old, new = _points(before), _points(after)
         assert 0 <= switch and switch % 1_000_000 == 0, (switch, before.header, after.header)
         index = min(switch // 1_000_000, len(before.points) - 1)
@@ -492,8 +488,8 @@ def test_replanning_mid_motion_keeps_the_command_continuous(nodes):
     # plan replaces the first at its start if that has not come yet (the same stamp).
     second = client.plans[-1]
     first = next(plan for plan in reversed(client.plans[plans:-1])
-                 if _stamp_ns(plan) < _stamp_ns(second))
-    switch = _stamp_ns(second) - _stamp_ns(first)
+                 if time_nanoseconds(plan.header.stamp) < time_nanoseconds(second.header.stamp))
+    switch = time_nanoseconds(second.header.stamp) - time_nanoseconds(first.header.stamp)
     old, new = _points(first), _points(second)
     assert 0 < switch < old[3][-1] and switch % 1_000_000 == 0
     index = switch // 1_000_000
@@ -568,7 +564,7 @@ def test_planner_restarted_mid_motion_takes_over_from_the_servos_command(nodes):
     held = _settled(nodes)
     first = _send(nodes, client.joints, joint_request(names, (held + 0.03)[None, :], 20.0),
                   len(client.plans))
-    first_stamp = _stamp_ns(first)
+    first_stamp = time_nanoseconds(first.header.stamp)
     clock = client.node.get_clock()
     client.wait(lambda: clock.now().nanoseconds > first_stamp + 500_000_000, WAIT,
                 'the motion to be under way')
@@ -579,10 +575,10 @@ def test_planner_restarted_mid_motion_takes_over_from_the_servos_command(nodes):
     # planner, and the new plan the first of the new planner.
     plans = len(client.plans)
     old = client.plans[-1]
-    old_stamp = _stamp_ns(old)
+    old_stamp = time_nanoseconds(old.header.stamp)
     _send(nodes, client.joints, joint_request(names, (held - 0.01)[None, :], 3.0), plans)
     plan = client.plans[plans]
-    offset = _stamp_ns(plan) - old_stamp
+    offset = time_nanoseconds(plan.header.stamp) - old_stamp
     index = offset // 1_000_000
     assert offset % 1_000_000 == 0 and 0 < index < len(old.points) - 1
     before, after = _points(old), _points(plan)
@@ -695,7 +691,7 @@ def test_servo_bag_reads_back_with_two_independent_readers(nodes, tmp_path):
     actual = [m for _, m in contents.topics['/mock_servo/actual']]
     error = [m for _, m in contents.topics['/mock_servo/tracking_error']]
     assert len(commanded) == len(actual) == len(error) > 1000
-    stamps = np.array([_stamp_ns(m) for m in commanded])
+    stamps = np.array([time_nanoseconds(m.header.stamp) for m in commanded])
     steps = np.diff(stamps)
     assert np.all(steps % 1_000_000 == 0)
     assert np.count_nonzero(steps == 1_000_000) > 0.9 * steps.size

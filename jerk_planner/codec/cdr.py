@@ -19,10 +19,10 @@ A 10 s plan at 1 ms has 10,001 points; building them as rclpy message objects an
 serializing takes about 40 times as long as this (docs/benchmark.md). Reading one back
 through rclpy (or rosbags) objects takes 3 ms for 300 points and 29 ms for 4,001, which
 kept the mock servo's executor from its 1 kHz steps under a stream of plans; decoding
-here reads the arrays in place. The layout is plain little-endian CDR (XCDR1, as rmw_fastrtps and
-rosbag2 use): 4-byte encapsulation header, then each field aligned to its own size
-relative to the start of the data. The tests check it byte for byte against rosbags'
-serializer and read it back with rclpy and mcap_ros2.
+here reads the arrays in place. The layout is plain little-endian CDR (XCDR1, as
+rmw_fastrtps and rosbag2 use): 4-byte encapsulation header, then each field aligned to
+its own size relative to the start of the data. The tests check it byte for byte against
+rosbags' serializer and read it back with rclpy and mcap_ros2.
 """
 
 from dataclasses import dataclass
@@ -60,15 +60,16 @@ def _point_layout(start, joints):
     return offsets, effort, duration, duration + 8
 
 
-def _point_starts(first, count, joints, layouts):
+def _point_starts(first, count, joints):
     """
-    Return where each of ``count`` points starts (bytes) and where the last one ends.
+    Return where each of ``count`` points starts, where the last ends (bytes), and layouts.
 
-    A point's length depends only on where it starts modulo 8 (its doubles' alignment), so
-    the lengths repeat with the start's parity: the cycle of at most 8 parities is found
-    once (``layouts`` receives their :func:`_point_layout`) and tiled over the points.
+    The layouts are the :func:`_point_layout` of every start parity (offset modulo 8) the
+    points use. A point's length depends only on its start parity (its doubles'
+    alignment), so the lengths repeat with it: the cycle of at most 8 parities is found
+    once and tiled over the points.
     """
-    lengths, seen = [], {}
+    lengths, seen, layouts = [], {}, {}
     parity = first % 8
     while parity not in seen:
         seen[parity] = len(lengths)
@@ -80,7 +81,7 @@ def _point_starts(first, count, joints, layouts):
     lengths = np.array(prefix + cycle * repeats, dtype=np.int64)[:count]
     ends = first + np.cumsum(lengths)
     starts = np.concatenate([[first], ends[:-1]]) if count else ends
-    return starts, int(ends[-1]) if count else first
+    return starts, int(ends[-1]) if count else first, layouts
 
 
 def encode_joint_trajectory(names, frame_id, stamp_ns, offsets_ns, positions, velocities,
@@ -115,8 +116,7 @@ def encode_joint_trajectory(names, frame_id, stamp_ns, offsets_ns, positions, ve
     end = _align(len(head), 4)
     head += b'\x00' * (end - len(head))
     head += np.uint32(count).tobytes()
-    layouts = {}
-    starts, offset = _point_starts(len(head), count, joints, layouts)
+    starts, offset, layouts = _point_starts(len(head), count, joints)
     total = _align(offset, 8)
     body = np.zeros(total, dtype=np.uint8)
     body[:len(head)] = np.frombuffer(bytes(head), dtype=np.uint8)

@@ -51,7 +51,7 @@ STATIONARITY_BAND = 1e-4
 #: The moved point's worst ratio is at least 1 - ON_LIMIT x margin.
 ON_LIMIT = 2
 #: Steps of :func:`within_limits_at_time`.
-GRID_STEPS = 10
+AT_TIME_STEPS = 10
 
 
 def onto_active_rows(model: IntervalModel, intervals, margin: float) -> np.ndarray:
@@ -98,7 +98,7 @@ def within_limits_at_time(model: IntervalModel, intervals, margin: float):
     # An orthonormal basis of the steps that keep T.
     keep_time = np.linalg.svd(np.ones((1, h.size)))[2][1:].T
     ratios = limit_ratios(model.spline(h), problem.limits)
-    for _ in range(GRID_STEPS):
+    for _ in range(AT_TIME_STEPS):
         current = np.abs(ratios).max()
         if current <= 1.0:
             return h
