@@ -50,7 +50,7 @@ def full_space_plan(problem):
 @pytest.mark.parametrize('interval_count', [4, full_space.EXPAND_MAX_INTERVALS + 4])
 def test_assembled_derivatives_match_finite_differences(interval_count):
     """The gradient, Jacobian and Hessian built from one interval's are the problem's own."""
-    solver, _ = full_space._solver(interval_count, 2, 100, 1e-10)
+    solver, _ = full_space._solver(interval_count, 2, 1e-10)
     f, g = solver.get_function('nlp_f'), solver.get_function('nlp_g')
     gradient, jacobian = solver.get_function('nlp_grad_f'), solver.get_function('nlp_jac_g')
     hessian = solver.get_function('nlp_hess_l')
@@ -145,6 +145,36 @@ def test_a_deadline_during_the_solve_stops_ipopt_and_is_not_kept():
     assert stopped.iterations < unlimited.iterations
     again = full_space.solve_full_space(problem, start, SOLVER_MARGIN)
     assert again.converged and again.iterations == unlimited.iterations
+
+
+def test_every_iteration_cap_is_served_by_the_one_solver_of_its_size(monkeypatch):
+    """
+    A cap no prepared solver had (the minimum time's) built one inside its solve.
+
+    The cap ends the solve where IPOPT's own ``max_iter`` does, at the same iterate.
+    """
+    problem = smooth_problem(6, 0.8)
+    start = solve_spline(problem.waypoints,
+                         proportional_intervals(problem, problem.execution_time),
+                         problem.boundary)
+    full_space.forget_solvers()
+    full_space.prepare(problem.interval_count, problem.joint_count)
+    unlimited = full_space.solve_full_space(problem, start, SOLVER_MARGIN)
+    assert unlimited.converged and unlimited.iterations > 3
+    capped = full_space.solve_full_space(problem, start, SOLVER_MARGIN,
+                                         max_iterations=unlimited.iterations - 2)
+    assert capped.message == full_space.OUT_OF_ITERATIONS and not capped.converged
+    assert capped.iterations == unlimited.iterations - 2
+    exact = full_space.solve_full_space(problem, start, SOLVER_MARGIN,
+                                        max_iterations=unlimited.iterations)
+    assert exact.converged and exact.iterations == unlimited.iterations
+    assert full_space._solver.cache_info().currsize == 1
+    monkeypatch.setattr(full_space, 'IPOPT_MAX_ITERATIONS', capped.iterations)
+    full_space.forget_solvers()
+    own = full_space.solve_full_space(problem, start, SOLVER_MARGIN)
+    full_space.forget_solvers()
+    assert own.message == capped.message and own.iterations == capped.iterations
+    np.testing.assert_array_equal(own.intervals, capped.intervals)
 
 
 def test_an_infeasible_time_is_reported_with_its_limit():

@@ -563,7 +563,7 @@ def prepare_solvers(joint_count: int, interval_counts,
         if _dense_size(count, options):
             for cap in sorted(caps):
                 dense_sqp.prepare(count, joint_count, cap, use_compiled=options.compiled)
-        full_space.prepare(count, joint_count, options.max_iterations)
+        full_space.prepare(count, joint_count)
 
 
 def _dense_size(interval_count: int, options: SolverOptions) -> bool:

@@ -69,6 +69,11 @@ IPOPT_OPTIONS = {'ipopt.expect_infeasible_problem': 'yes'}
 ACCEPTABLE = 'Solved_To_Acceptable_Level'
 #: IPOPT's status when its deadline stopped it.
 STOPPED = 'User_Requested_Stop'
+#: IPOPT's status when it ran out of iterations; a solve's own cap reports it too.
+OUT_OF_ITERATIONS = 'Maximum_Iterations_Exceeded'
+#: IPOPT's own ``max_iter``, above every cap a solve sets: the cap is the iteration
+#: callback's (:func:`_deadline_callback`), so that one solver of a size serves every cap.
+IPOPT_MAX_ITERATIONS = 1_000_000
 #: IPOPT's status when it found the constraints locally infeasible (not a proof).
 INFEASIBLE = 'Infeasible_Problem_Detected'
 
@@ -167,15 +172,17 @@ def _assembled(rows, columns, shape, values):
 
 
 @functools.lru_cache(maxsize=32)
-def _solver(interval_count: int, joint_count: int, max_iterations: int, tolerance: float):
+def _solver(interval_count: int, joint_count: int, tolerance: float):
     """
     Build the IPOPT solver for one problem size, once: its data come as parameters.
 
     Variables x: the intervals h (s), the scaled knot states (3N per knot, knot by knot)
     and the knot times scaled by the start's duration. Parameters p: the state scales (3N),
     the velocity and jerk limits (N each), the start's duration (s) and the weights of the
-    jerk integral and of T in the objective. Returns the solver and its deadline callback,
-    whose ``deadline`` attribute is set before each call.
+    jerk integral and of T in the objective. Returns the solver and its iteration callback,
+    whose deadline and iteration cap are set before each call (:func:`_deadline_callback`).
+    A solver per iteration cap had made a solve with a cap that no prepared solver had
+    (the minimum time's 100) build one inside it, 15-30 ms.
 
     The gradient, constraint Jacobian and Hessian of the Lagrangian are assembled from each
     interval's own (derived once, for one interval) rather than derived by casadi for the
@@ -206,7 +213,8 @@ def _solver(interval_count: int, joint_count: int, max_iterations: int, toleranc
         derivatives = {name: function.expand() for name, function in derivatives.items()}
     deadline = _deadline_callback(variable_count, row_count)
     options = {'print_time': False, 'expand': expand, 'ipopt.print_level': 0,
-               'ipopt.sb': 'yes', 'ipopt.max_iter': max_iterations, 'ipopt.tol': tolerance,
+               'ipopt.sb': 'yes', 'ipopt.max_iter': IPOPT_MAX_ITERATIONS,
+               'ipopt.tol': tolerance,
                'iteration_callback': deadline, **IPOPT_OPTIONS, **derivatives}
     nlp = {'x': x, 'p': p, 'f': f, 'g': g}
     return ca.nlpsol('jerk_full_space', 'ipopt', nlp, options), deadline
@@ -277,10 +285,9 @@ def _derivatives(x, p, f, g, local, joint_count: int):
                                 ['triu_hess_gamma_x_x'])}
 
 
-def prepare(interval_count: int, joint_count: int, max_iterations: int = 3000,
-            tolerance: float = 1e-10):
+def prepare(interval_count: int, joint_count: int, tolerance: float = 1e-10):
     """Build the solver of one size now, for the first :func:`solve_full_space` of it."""
-    _solver(interval_count, joint_count, max_iterations, tolerance)
+    _solver(interval_count, joint_count, tolerance)
 
 
 def forget_solvers():
@@ -289,14 +296,30 @@ def forget_solvers():
 
 
 def _deadline_callback(variable_count: int, row_count: int):
-    """Return an IPOPT iteration callback that stops the solve once ``should_stop()``."""
+    """
+    Return an IPOPT iteration callback that stops the solve once ``should_stop()``.
+
+    It also ends the solve at ``max_iterations`` iterations as IPOPT's own ``max_iter`` does.
+    IPOPT calls it at its start and after every iteration, before its convergence test, so
+    it keeps the iterate of iteration ``max_iterations`` (``capped_iterate``) and stops at
+    the next call: a solve that converges at its cap is converged. ``reached_cap`` tells
+    whether the cap stopped it.
+    """
     import casadi as ca
 
     class Deadline(ca.Callback):
         def __init__(self):
             ca.Callback.__init__(self)
             self.should_stop = None
+            self.max_iterations = IPOPT_MAX_ITERATIONS
+            self.calls = 0
+            self.reached_cap = False
+            self.capped_iterate = None
             self.construct('deadline', {})
+
+        def start(self, should_stop, max_iterations: int):
+            self.should_stop, self.max_iterations = should_stop, max_iterations
+            self.calls, self.reached_cap, self.capped_iterate = 0, False, None
 
         def get_n_in(self):
             return ca.nlpsol_n_out()
@@ -321,7 +344,12 @@ def _deadline_callback(variable_count: int, row_count: int):
             return ca.Sparsity(0, 0)
 
         def eval(self, arguments):  # noqa: A003 (casadi.Callback calls it by this name)
-            return [int(self.should_stop is not None and self.should_stop())]
+            iteration, self.calls = self.calls, self.calls + 1
+            if iteration == self.max_iterations:
+                self.capped_iterate = np.asarray(arguments[0]).ravel()
+            self.reached_cap = iteration > self.max_iterations
+            return [int(self.reached_cap or (
+                self.should_stop is not None and self.should_stop()))]
 
     return Deadline()
 
@@ -408,8 +436,8 @@ def solve_full_space(problem: Problem, start: KnotSpline, margin: float,
                                  [duration, jerk_weight / reference, time_weight / reference]])
     if should_stop is not None and should_stop():
         return NlpResult(start.intervals, False, 0, 'stopped at the deadline')
-    solver, stop = _solver(count, n, max_iterations, tolerance)
-    stop.should_stop = should_stop
+    solver, callback = _solver(count, n, tolerance)
+    callback.start(should_stop, max_iterations)
     scaled = scale[:, None]
     shrink = 1 - margin
     # Per interval: the spline equations, the jerk and velocity ratios, the time step.
@@ -429,6 +457,9 @@ def solve_full_space(problem: Problem, start: KnotSpline, margin: float,
     }
     result = solver(**arguments)
     stats = solver.stats()
+    if callback.reached_cap:
+        return NlpResult(callback.capped_iterate[:count], False, max_iterations,
+                         OUT_OF_ITERATIONS)
     intervals = np.asarray(result['x'][:count]).ravel()
     return NlpResult(intervals, bool(stats['success']), int(stats['iter_count']),
                      str(stats['return_status']))
