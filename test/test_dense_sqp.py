@@ -13,10 +13,11 @@
 # limitations under the License.
 
 """The dense SQP (reduced problem, exact Hessian) solves the same problem as the others (#6)."""
+from dataclasses import replace
 from pathlib import Path
 
 from jerk_planner.config_files import config_path
-from jerk_planner.core.constraints import exact_peaks
+from jerk_planner.core.constraints import exact_peaks, limit_ratio_jacobian, limit_ratios
 from jerk_planner.core.planner import (compile_solvers, minimum_time_intervals, plan,
                                        PlanStatus, prepare_solvers, proportional_intervals,
                                        scaled_feasible_time, SOLVER_MARGIN,
@@ -26,7 +27,7 @@ from jerk_planner.core.problem_file import load_problem
 from jerk_planner.core.solvers import compiled as compiled_module, dense_sqp, full_space, vertex
 from jerk_planner.core.solvers.policy import MIN_TIME_DENSE_ITERATIONS
 from jerk_planner.core.solvers.sqp import IntervalModel, SolverOptions
-from jerk_planner.core.spline import solve_spline
+from jerk_planner.core.spline import solve_spline, spline_sensitivity
 import numpy as np
 import pytest
 from support import assert_within_limits_on_samples, smooth_problem
@@ -57,6 +58,29 @@ def test_the_symbolic_spline_is_the_lapack_one(skew):
                                atol=1e-12)
     np.testing.assert_allclose(np.asarray(symbolic[1]), spline.accelerations, rtol=1e-10,
                                atol=1e-10)
+
+
+@pytest.mark.parametrize('compiled', [False, True])
+def test_the_sqps_limit_rows_are_the_splines_in_another_order(compiled, tmp_path, monkeypatch):
+    """The vertex repair's rows and Jacobian (the SQP's functions) are the numpy ones."""
+    monkeypatch.setenv(compiled_module.CACHE_VARIABLE, str(tmp_path))
+    problem = replace(smooth_problem(3, 1.0, joint_count=2), boundary=Boundary(
+        np.array([0.3, -0.2]), np.array([-0.5, 0.4]), np.array([0.1, 0.0]), np.zeros(2)))
+    dense_sqp.forget_solvers()
+    if compiled:
+        compile_solvers(problem.joint_count, [problem.interval_count])
+    intervals = np.random.default_rng(5).uniform(0.1, 0.4, problem.interval_count)
+    ratios, jacobian = dense_sqp.limit_rows(problem, use_compiled=compiled)(intervals)
+    dense_sqp.forget_solvers()
+    spline = solve_spline(problem.waypoints, intervals, problem.boundary)
+    expected = limit_ratios(spline, problem.limits)
+    expected_jacobian = limit_ratio_jacobian(
+        spline, spline_sensitivity(spline, problem.boundary), problem.limits)
+    order, expected_order = np.argsort(ratios), np.argsort(expected)
+    np.testing.assert_allclose(ratios[order], expected[expected_order], rtol=1e-9,
+                               atol=1e-12)
+    np.testing.assert_allclose(jacobian[order], expected_jacobian[expected_order],
+                               rtol=1e-7, atol=1e-9)
 
 
 @pytest.mark.parametrize('point_count, time_factor, boundary', [

@@ -110,13 +110,12 @@ def test_a_short_first_interval_reverses_at_once_where_the_shape_lets_the_start_
         recorded, index):
     """From the half shape the SQP reaches a minimum 1.8-2 x longer, in the slow basin."""
     from jerk_planner.core import planner
-    from jerk_planner.core.solvers.sqp import IntervalModel
     problem = recorded[index]
     result = plan(problem)
     assert result.solver == 'dense_sqp' and result.converged
     intervals = result.spline.intervals
     assert intervals[0] < 0.02 and (intervals[0] + intervals[1]) < 0.5 * intervals.sum()
-    model = IntervalModel(problem)
+    model = planner._interval_model(problem, SolverOptions())
     (slow, _), _ = planner._minimum_time_dense(
         model, planner._minimum_time_starts(model, lambda: None)['half'](), SolverOptions())
     assert slow.sum() > 1.8 * result.execution_time
@@ -137,9 +136,8 @@ def test_a_dense_answer_far_longer_than_a_failed_starts_iterate_is_solved_again(
     IPOPT does.
     """
     from jerk_planner.core import planner
-    from jerk_planner.core.solvers.sqp import IntervalModel
     problem = recorded[index]
-    model = IntervalModel(problem)
+    model = planner._interval_model(problem, SolverOptions())
     starts = planner._minimum_time_starts(model, lambda: None)
     short, iterate = planner._minimum_time_dense(model, starts['half_short_first'](),
                                                  SolverOptions())
@@ -162,9 +160,8 @@ def test_where_no_dense_start_gives_a_minimum_ipopt_starts_from_the_shortest_nea
     """
     from jerk_planner.core import planner
     from jerk_planner.core.constraints import limit_ratios
-    from jerk_planner.core.solvers.sqp import IntervalModel
     problem = recorded[44]
-    model = IntervalModel(problem)
+    model = planner._interval_model(problem, SolverOptions())
     dense = planner._minimum_time_dense
     monkeypatch.setattr(planner, '_minimum_time_dense',
                         lambda model, start, options, scaled=False: (None, start) if scaled
@@ -204,9 +201,9 @@ def test_a_dense_minimum_time_beyond_the_feasible_start_is_dropped(recorded, mon
     answer is made here: the first dense start returns it, and the plan drops it.
     """
     from jerk_planner.core import planner
-    from jerk_planner.core.solvers.sqp import IntervalModel, SqpResult
+    from jerk_planner.core.solvers.sqp import SqpResult
     problem = recorded[195]
-    model = IntervalModel(problem)
+    model = planner._interval_model(problem, SolverOptions())
     starts = planner._minimum_time_starts(model, lambda: planner._feasible_start(model))
     far = starts['feasible']() * 1e10
     assert planner._beyond_feasible_start(far, starts)
@@ -230,9 +227,8 @@ def test_where_no_dense_start_gives_a_minimum_the_sqp_scaled_by_the_iterate_does
         recorded, monkeypatch, index):
     """IPOPT from the same iterate (20-60 ms) finds the same T; it does not run."""
     from jerk_planner.core import planner
-    from jerk_planner.core.solvers.sqp import IntervalModel
     problem = recorded[index]
-    model = IntervalModel(problem)
+    model = planner._interval_model(problem, SolverOptions())
     starts = planner._minimum_time_starts(model, lambda: None)
     iterates = [planner._minimum_time_dense(model, starts[name](), SolverOptions())
                 for name in planner.MIN_TIME_DENSE_STARTS]
@@ -263,9 +259,8 @@ def test_a_fixed_time_near_its_minimum_is_solved_by_the_dense_sqp(
     last iterate, nearly feasible, is as good a start.
     """
     from jerk_planner.core import planner
-    from jerk_planner.core.solvers.sqp import IntervalModel
     problem = recorded[index]
-    model = IntervalModel(problem)
+    model = planner._interval_model(problem, SolverOptions())
     found, iterate = planner._minimum_time_dense(model, planner._minimum_time_starts(
         model, lambda: None)[planner.MIN_TIME_DENSE_STARTS[0]](), SolverOptions())
     assert (found is None) == from_iterate and planner._nearly_feasible(model, iterate)
@@ -329,9 +324,8 @@ def test_a_minimum_time_reaches_the_servo_grid_without_a_solve(
     """
     from jerk_planner.core import planner
     from jerk_planner.core.solvers import vertex
-    from jerk_planner.core.solvers.sqp import IntervalModel
     problem = recorded[index]
-    model = IntervalModel(problem)
+    model = planner._interval_model(problem, SolverOptions())
     minimum = minimum_time_intervals(problem)
     grid = np.ceil(minimum.sum() / problem.servo_period) * problem.servo_period
     assert not planner._exactly_feasible(model.spline(minimum * grid / minimum.sum()),
@@ -360,11 +354,10 @@ def test_a_fixed_time_near_its_minimum_starts_from_the_scaled_sqp_where_the_iter
         recorded, index):
     """The first start's nearly feasible iterate is longer than T; scaled, it gives T_min."""
     from jerk_planner.core import planner
-    from jerk_planner.core.solvers.sqp import IntervalModel
     problem = recorded[index]
     duration = 1.02 * minimum_time_intervals(problem).sum()
     fixed = dataclasses.replace(problem, mode=Mode.FIXED_TIME, execution_time=duration)
-    model = IntervalModel(fixed)
+    model = planner._interval_model(fixed, SolverOptions())
     starts = planner._minimum_time_starts(model, lambda: None)
     found, iterate = planner._minimum_time_dense(model, starts['half_short_first'](),
                                                  SolverOptions())

@@ -566,6 +566,15 @@ def prepare_solvers(joint_count: int, interval_counts,
         full_space.prepare(count, joint_count)
 
 
+def _interval_model(problem: Problem, options: SolverOptions) -> IntervalModel:
+    """Return the problem's model: its limit rows the dense SQP's where that may solve it."""
+    if not full_space.available() or options.finite_differences or (
+            options.formulation == 'reduced') or not _dense_size(problem.interval_count,
+                                                                 options):
+        return IntervalModel(problem)
+    return IntervalModel(problem, lambda: dense_sqp.limit_rows(problem, options.compiled))
+
+
 def _dense_size(interval_count: int, options: SolverOptions) -> bool:
     """Whether the dense SQP may solve problems of this many intervals."""
     return options.formulation != 'full_space' and (
@@ -961,8 +970,7 @@ def _start_near_minimum_time(model, h0, options):
 
 def _nearly_feasible(model, intervals) -> bool:
     """Whether ``intervals`` meet every limit to :data:`.solvers.policy.SLOWER_BASIN_RATIO`."""
-    ratios = limit_ratios(model.spline(intervals), model.problem.limits)
-    return bool(np.abs(ratios).max() < SLOWER_BASIN_RATIO)
+    return bool(np.abs(model.limit_ratios(intervals)).max() < SLOWER_BASIN_RATIO)
 
 
 def _minimum_time_dense(model, start, options, scaled=False):
@@ -1081,7 +1089,7 @@ def minimum_time_intervals(problem: Problem,
     A local minimum, before the planner stretches it onto the servo grid; None when no
     feasible T was found.
     """
-    h, _ = _solve_min_time(IntervalModel(problem), options)
+    h, _ = _solve_min_time(_interval_model(problem, options), options)
     return h
 
 
@@ -1307,7 +1315,7 @@ def plan(problem: Problem, initial_intervals=None,
 
 def _plan(problem: Problem, initial_intervals, options: SolverOptions) -> Plan:
     started = time.perf_counter()
-    model = IntervalModel(problem)
+    model = _interval_model(problem, options)
     if problem.mode is Mode.FIXED_TIME:
         duration = float(problem.execution_time)
         if initial_intervals is None and _is_anchored(problem):

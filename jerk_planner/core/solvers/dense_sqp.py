@@ -274,6 +274,39 @@ def compile_solver(interval_count: int, joint_count: int, should_stop=None,
         _build(interval_count, joint_count, MAX_ITERATIONS, 1e-10), path, should_stop)
 
 
+def _parameters(problem: Problem, jerk_weight: float, time_weight: float, scale):
+    """Return the solver's parameters p (:func:`_build`) for ``problem``."""
+    boundary, limits = problem.boundary, problem.limits
+    return np.concatenate([
+        problem.waypoints.ravel(order='F'), boundary.start_velocity,
+        boundary.start_acceleration, boundary.end_velocity, boundary.end_acceleration,
+        limits.velocity, limits.acceleration, limits.jerk, [jerk_weight, time_weight], scale])
+
+
+def limit_rows(problem: Problem, use_compiled: bool = True):
+    """
+    Return ``h -> (ratios, jacobian)``: the SQP's limit rows at intervals h (s), exactly.
+
+    The rows of :func:`.constraints.limit_ratios` in another order, and their derivative
+    by h, shape (rows, K), from the solver's own functions (the compiled ones where its
+    library is cached): 80 us for 6 intervals of 6 joints, against 530 us for the spline,
+    its sensitivity and the rows in numpy, which the vertex repair (:mod:`.vertex`) spent
+    a quarter of a minimum-time plan on. The spline is the Thomas algorithm's, so the
+    ratios differ from the LAPACK spline's in their last bits; plans are verified on the
+    latter.
+    """
+    solver = _solver(problem.interval_count, problem.joint_count, MAX_ITERATIONS, 1e-10,
+                     use_compiled)
+    function = solver.get_function('nlp_jac_fg')
+    parameters = _parameters(problem, 0.0, 1.0, np.ones(problem.interval_count))
+
+    def rows(intervals):
+        _, _, values, jacobian = function(intervals, parameters)
+        return np.asarray(values).ravel()[1:], jacobian.full()[1:]
+
+    return rows
+
+
 def forget_solvers():
     """Drop every cached solver, so that the next solve of each size builds its own."""
     _interpreted.cache_clear()
@@ -316,20 +349,15 @@ def solve_dense(problem: Problem, start: KnotSpline, margin: float,
 
     """
     count = problem.interval_count
-    boundary, limits = problem.boundary, problem.limits
     duration = start.duration
     reference = max(jerk_weight * jerk_integral(start) + time_weight * duration, 1e-300)
-    parameters = np.concatenate([
-        problem.waypoints.ravel(order='F'), boundary.start_velocity,
-        boundary.start_acceleration, boundary.end_velocity, boundary.end_acceleration,
-        limits.velocity, limits.acceleration, limits.jerk,
-        [jerk_weight / reference, time_weight / reference]])
     scale = start.intervals if scaled else np.ones(count)
     solver = _solver(count, problem.joint_count, max_iterations, tolerance, use_compiled)
     shrink = 1 - margin
     rows = solver.size_out('g')[0] - 1
     total = [duration, duration] if time_weight == 0 else [0.0, np.inf]
-    result = solver(x0=start.intervals / scale, p=np.concatenate([parameters, scale]),
+    parameters = _parameters(problem, jerk_weight / reference, time_weight / reference, scale)
+    result = solver(x0=start.intervals / scale, p=parameters,
                     lbx=problem.min_interval / scale, ubx=np.full(count, np.inf),
                     lbg=np.concatenate([total[:1], np.full(rows, -shrink)]),
                     ubg=np.concatenate([total[1:], np.full(rows, shrink)]))

@@ -28,6 +28,7 @@ import numpy as np
 from scipy.optimize import Bounds, minimize
 
 from . import full_space
+from ..constraints import limit_ratio_jacobian, limit_ratios
 from ..problem import Problem
 from ..spline import KnotSpline, solve_spline, spline_sensitivity, SplineSensitivity
 
@@ -38,15 +39,47 @@ class IntervalModel:
 
     ``iterations`` counts the solver iterations of every solve run on the model (every
     phase and fallback of one plan), as each solve adds its own.
+
+    ``limit_rows``: None, or a function called at the first :meth:`limit_ratios` that
+    returns ``h -> (ratios, jacobian)``, the limit ratios in some order of their rows and
+    their derivative by h (:func:`.dense_sqp.limit_rows`, compiled); without it they come
+    from the spline (:func:`.constraints.limit_ratios`).
     """
 
-    def __init__(self, problem: Problem):
+    def __init__(self, problem: Problem, limit_rows: Callable | None = None):
         self.problem = problem
         self._intervals = None
         self._spline = None
         self._sensitivity = None
+        self._make_limit_rows = limit_rows
+        self._limit_rows = None
+        self._rows_at = (None, None, None)
         self.evaluations = 0
         self.iterations = 0
+
+    def limit_ratios(self, intervals) -> np.ndarray:
+        """Return every limit ratio at ``intervals`` (s), signed, in the rows' own order."""
+        return self._rows(intervals, with_jacobian=False)[0]
+
+    def limit_ratios_and_jacobian(self, intervals) -> tuple[np.ndarray, np.ndarray]:
+        """Return the limit ratios at ``intervals`` (s) and their derivative, (rows, K)."""
+        return self._rows(intervals, with_jacobian=True)
+
+    def _rows(self, intervals, with_jacobian):
+        h = np.asarray(intervals, dtype=float)
+        if self._make_limit_rows is not None and self._limit_rows is None:
+            self._limit_rows = self._make_limit_rows()
+        if self._limit_rows is None:
+            if not with_jacobian:
+                return limit_ratios(self.spline(h), self.problem.limits), None
+            spline, sensitivity = self.sensitivity(h)
+            return (limit_ratios(spline, self.problem.limits),
+                    limit_ratio_jacobian(spline, sensitivity, self.problem.limits))
+        at, ratios, jacobian = self._rows_at
+        if at is None or not np.array_equal(h, at):
+            ratios, jacobian = self._limit_rows(h)
+            self._rows_at = (h.copy(), ratios, jacobian)
+        return ratios, jacobian
 
     def counted(self, result):
         """Add a solver result's iterations (negative: none) to :attr:`iterations`; return it."""

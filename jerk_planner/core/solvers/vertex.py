@@ -32,7 +32,6 @@ import numpy as np
 from scipy.optimize import nnls
 
 from .sqp import IntervalModel
-from ..constraints import limit_ratio_jacobian, limit_ratios
 
 #: Rows within this much of their limit (ratio) are moved onto it.
 ACTIVE_BAND = 1e-3
@@ -68,7 +67,7 @@ def onto_active_rows(model: IntervalModel, intervals, margin: float) -> np.ndarr
     """
     problem = model.problem
     h = np.maximum(np.asarray(intervals, dtype=float), problem.min_interval)
-    ratios = limit_ratios(model.spline(h), problem.limits)
+    ratios = model.limit_ratios(h)
     for _ in range(STEPS):
         current = np.abs(ratios).max()
         if 1 - ON_LIMIT * margin <= current <= 1.0:
@@ -97,7 +96,7 @@ def within_limits_at_time(model: IntervalModel, intervals, margin: float):
     duration = h.sum()
     # An orthonormal basis of the steps that keep T.
     keep_time = np.linalg.svd(np.ones((1, h.size)))[2][1:].T
-    ratios = limit_ratios(model.spline(h), problem.limits)
+    ratios = model.limit_ratios(h)
     for _ in range(AT_TIME_STEPS):
         current = np.abs(ratios).max()
         if current <= 1.0:
@@ -116,9 +115,8 @@ def _least_norm_step(model, h, ratios, aim, basis=None):
 
     Truncated at :data:`SINGULAR_CUTOFF`; within the span of ``basis``'s columns if given.
     """
-    spline, sensitivity = model.sensitivity(h)
     active = np.abs(ratios) > 1 - ACTIVE_BAND
-    jacobian = limit_ratio_jacobian(spline, sensitivity, model.problem.limits)[active]
+    jacobian = model.limit_ratios_and_jacobian(h)[1][active]
     target = np.sign(ratios[active]) * aim - ratios[active]
     if basis is None:
         return np.linalg.lstsq(jacobian, target, rcond=SINGULAR_CUTOFF)[0]
@@ -137,7 +135,7 @@ def _halved(model, h, step, accept, duration=None):
         trial = np.maximum(h + step, problem.min_interval)
         if duration is not None:
             trial *= duration / trial.sum()
-        ratios = limit_ratios(model.spline(trial), problem.limits)
+        ratios = model.limit_ratios(trial)
         if accept(np.abs(ratios).max()):
             return trial, ratios
         step = step / 2
@@ -153,11 +151,9 @@ def stationarity(model: IntervalModel, intervals) -> float:
     """
     problem = model.problem
     h = np.asarray(intervals, dtype=float)
-    spline, sensitivity = model.sensitivity(h)
-    ratios = limit_ratios(spline, problem.limits)
+    ratios, jacobian = model.limit_ratios_and_jacobian(h)
     active = np.abs(ratios) >= 1 - STATIONARITY_BAND
-    rows = np.sign(ratios[active])[:, None] * limit_ratio_jacobian(
-        spline, sensitivity, problem.limits)[active]
+    rows = np.sign(ratios[active])[:, None] * jacobian[active]
     at_bound = h - problem.min_interval <= 1e-9 * problem.min_interval
     gradients = np.hstack([rows.T, -np.eye(h.size)[:, at_bound]])
     gradient = np.ones(h.size)
