@@ -70,8 +70,12 @@ def test_the_sqps_limit_rows_are_the_splines_in_another_order(compiled, tmp_path
     if compiled:
         compile_solvers(problem.joint_count, [problem.interval_count])
     intervals = np.random.default_rng(5).uniform(0.1, 0.4, problem.interval_count)
-    ratios, jacobian = dense_sqp.limit_rows(problem, use_compiled=compiled)(intervals)
+    rows = dense_sqp.limit_rows(problem, use_compiled=compiled)
+    # The buffer points at its arrays: freed, their memory would be taken by these.
+    taken = [np.full(size, 7.0) for size in range(1, 400) for _ in range(3)]
+    ratios, jacobian = rows(intervals)
     dense_sqp.forget_solvers()
+    assert taken[-1][0] == 7.0
     spline = solve_spline(problem.waypoints, intervals, problem.boundary)
     expected = limit_ratios(spline, problem.limits)
     expected_jacobian = limit_ratio_jacobian(

@@ -44,6 +44,8 @@ interior knots (Eq. 18) and the jerk of each interval (Eq. 19), each divided by 
 """
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import dataclass
 import functools
 import logging
 import sys
@@ -283,28 +285,67 @@ def _parameters(problem: Problem, jerk_weight: float, time_weight: float, scale)
         limits.velocity, limits.acceleration, limits.jerk, [jerk_weight, time_weight], scale])
 
 
-def limit_rows(problem: Problem, use_compiled: bool = True):
+@dataclass(frozen=True)
+class LimitRows:
     """
-    Return ``h -> (ratios, jacobian)``: the SQP's limit rows at intervals h (s), exactly.
+    ``rows(h) -> (ratios, jacobian)``: the SQP's limit rows at intervals h (s), exactly.
+
+    Evaluated through a casadi function buffer, which holds bare pointers to the arrays
+    here (the intervals, the parameters and the outputs' nonzeros): they live as long as
+    it does. Not for two threads at once.
+    """
+
+    buffer: object
+    evaluate: Callable[[], None]
+    intervals: np.ndarray
+    parameters: np.ndarray
+    outputs: tuple
+    #: Shape, rows and columns of the nonzeros of g and of its Jacobian.
+    places: tuple
+
+    def __call__(self, h):
+        self.intervals[:] = h
+        self.evaluate()
+        values, jacobian = (_dense(place, nonzeros) for place, nonzeros in zip(
+            self.places, self.outputs[2:]))
+        return values.ravel(), jacobian
+
+
+def _dense(place, nonzeros):
+    """Return the matrix of these nonzeros, without its first row (the sum of h)."""
+    shape, row, column = place
+    matrix = np.zeros(shape)
+    matrix[row, column] = nonzeros
+    return matrix[1:]
+
+
+def limit_rows(problem: Problem, use_compiled: bool = True) -> LimitRows:
+    """
+    Return the SQP's limit rows of ``problem`` and their Jacobian, as a function of h (s).
 
     The rows of :func:`.constraints.limit_ratios` in another order, and their derivative
     by h, shape (rows, K), from the solver's own functions (the compiled ones where its
-    library is cached): 80 us for 6 intervals of 6 joints, against 530 us for the spline,
-    its sensitivity and the rows in numpy, which the vertex repair (:mod:`.vertex`) spent
-    a quarter of a minimum-time plan on. The spline is the Thomas algorithm's, so the
-    ratios differ from the LAPACK spline's in their last bits; plans are verified on the
-    latter.
+    library is cached), called through casadi's buffers rather than its matrices: 18 us
+    for 6 intervals of 6 joints, against 170 us through matrices and 530 us for the
+    spline, its sensitivity and the rows in numpy, which the vertex repair
+    (:mod:`.vertex`) spent a quarter of a minimum-time plan on. The spline is the Thomas
+    algorithm's, so the ratios differ from the LAPACK spline's in their last bits; plans
+    are verified on the latter.
     """
     solver = _solver(problem.interval_count, problem.joint_count, MAX_ITERATIONS, 1e-10,
                      use_compiled)
     function = solver.get_function('nlp_jac_fg')
+    buffer, evaluate = function.buffer()
+    intervals = np.zeros(problem.interval_count)
     parameters = _parameters(problem, 0.0, 1.0, np.ones(problem.interval_count))
-
-    def rows(intervals):
-        _, _, values, jacobian = function(intervals, parameters)
-        return np.asarray(values).ravel()[1:], jacobian.full()[1:]
-
-    return rows
+    outputs = tuple(np.zeros(function.nnz_out(index)) for index in range(function.n_out()))
+    buffer.set_arg(0, memoryview(intervals))
+    buffer.set_arg(1, memoryview(parameters))
+    for index, output in enumerate(outputs):
+        buffer.set_res(index, memoryview(output))
+    places = tuple((pattern.shape, np.array(pattern.row()), np.array(pattern.get_col()))
+                   for pattern in map(function.sparsity_out, ('g', 'jac_g_x')))
+    return LimitRows(buffer, evaluate, intervals, parameters, outputs, places)
 
 
 def forget_solvers():
