@@ -69,6 +69,9 @@ def test_the_sqps_limit_rows_are_the_splines_in_another_order(compiled, tmp_path
     dense_sqp.forget_solvers()
     if compiled:
         compile_solvers(problem.joint_count, [problem.interval_count])
+    # Never a solver built for the rows alone: none before the SQP's own.
+    assert dense_sqp.limit_rows(problem, use_compiled=compiled) is None
+    dense_sqp.prepare(problem.interval_count, problem.joint_count, use_compiled=compiled)
     intervals = np.random.default_rng(5).uniform(0.1, 0.4, problem.interval_count)
     rows = dense_sqp.limit_rows(problem, use_compiled=compiled)
     # The buffer points at its arrays: freed, their memory would be taken by these.

@@ -226,10 +226,16 @@ def _build(interval_count: int, joint_count: int, max_iterations: int, tolerance
     return ca.nlpsol(SOLVER, 'sqpmethod', nlp, _options(max_iterations, tolerance))
 
 
-@functools.lru_cache(maxsize=16)
+#: The solvers :func:`_build` made, by (intervals, joints): their functions are shared.
+_built_solvers = {}
+
+
 def _built(interval_count: int, joint_count: int):
     """Return the solver of one size as :func:`_build` makes it: its functions are shared."""
-    return _build(interval_count, joint_count, MAX_ITERATIONS, 1e-10)
+    key = (interval_count, joint_count)
+    if key not in _built_solvers:
+        _built_solvers[key] = _build(interval_count, joint_count, MAX_ITERATIONS, 1e-10)
+    return _built_solvers[key]
 
 
 @functools.lru_cache(maxsize=32)
@@ -319,9 +325,12 @@ def _dense(place, nonzeros):
     return matrix[1:]
 
 
-def limit_rows(problem: Problem, use_compiled: bool = True) -> LimitRows:
+def limit_rows(problem: Problem, use_compiled: bool = True) -> LimitRows | None:
     """
     Return the SQP's limit rows of ``problem`` and their Jacobian, as a function of h (s).
+
+    None until a solver of the problem's size has been loaded (``use_compiled``) or built:
+    the rows never build one (55-65 ms, interpreted) for a plan whose SQP did not run.
 
     The rows of :func:`.constraints.limit_ratios` in another order, and their derivative
     by h, shape (rows, K), from the solver's own functions (the compiled ones where its
@@ -332,8 +341,12 @@ def limit_rows(problem: Problem, use_compiled: bool = True) -> LimitRows:
     algorithm's, so the ratios differ from the LAPACK spline's in their last bits; plans
     are verified on the latter.
     """
-    solver = _solver(problem.interval_count, problem.joint_count, MAX_ITERATIONS, 1e-10,
-                     use_compiled)
+    size = (problem.interval_count, problem.joint_count)
+    solver = next((solver for key, solver in _loaded.items()
+                   if key[:2] == size and solver is not None), None) if use_compiled else None
+    solver = solver or _built_solvers.get(size)
+    if solver is None:
+        return None
     function = solver.get_function('nlp_jac_fg')
     buffer, evaluate = function.buffer()
     intervals = np.zeros(problem.interval_count)
@@ -351,7 +364,7 @@ def limit_rows(problem: Problem, use_compiled: bool = True) -> LimitRows:
 def forget_solvers():
     """Drop every cached solver, so that the next solve of each size builds its own."""
     _interpreted.cache_clear()
-    _built.cache_clear()
+    _built_solvers.clear()
     _loaded.clear()
 
 

@@ -42,8 +42,8 @@ class IntervalModel:
 
     ``limit_rows``: None, or a function called at the first :meth:`limit_ratios` that
     returns ``h -> (ratios, jacobian)``, the limit ratios in some order of their rows and
-    their derivative by h (:func:`.dense_sqp.limit_rows`, compiled); without it they come
-    from the spline (:func:`.constraints.limit_ratios`).
+    their derivative by h (:func:`.dense_sqp.limit_rows`, compiled), or None; without one
+    they come from the spline (:func:`.constraints.limit_ratios`).
     """
 
     def __init__(self, problem: Problem, limit_rows: Callable | None = None):
@@ -67,8 +67,8 @@ class IntervalModel:
 
     def _rows(self, intervals, with_jacobian):
         h = np.asarray(intervals, dtype=float)
-        if self._make_limit_rows is not None and self._limit_rows is None:
-            self._limit_rows = self._make_limit_rows()
+        if self._make_limit_rows is not None:
+            self._limit_rows, self._make_limit_rows = self._make_limit_rows(), None
         if self._limit_rows is None:
             if not with_jacobian:
                 return limit_ratios(self.spline(h), self.problem.limits), None
