@@ -17,9 +17,10 @@ A pose stream that recovers, over DDS: after a disturbance the node plans on as 
 
 A first pose away from the platform, a rejected pose, a gap, a pose stamped far in the
 future or the past: the rejection is said on ``/diagnostics``, and from 0.5 s after the
-disturbance the share of horizons published on time is at least 90 % of a clean stream's,
-counted over the same poses in the same run (on a quiet machine both are 1), and no
-horizon is still catching up. The stream runs at horizon 8 (lead 50 ms), which keeps up
+disturbance the share of horizons published on time is at least 75 % of that of a clean
+stream run just before it, counted over the same poses (on a quiet machine both are 1;
+on a shared one consecutive clean runs differ by up to 0.2), and no horizon is still
+catching up. The stream runs at horizon 8 (lead 50 ms), which keeps up
 on a slow machine too; the bench reports the shorter lags.
 """
 import dataclasses
@@ -59,8 +60,8 @@ def stream(tmp_path_factory):
     geometry = load_platform(PARAMS)
     send_until_acknowledged(client, publisher, stream_pose(
         geometry.home_position, [0, 0, 0, 1.0], frame_id='discovery'), WAIT)
-    fields = ['client', 'publisher', 'geometry', 'angle', 'clean']
-    state = dataclasses.make_dataclass('Stream', fields)(client, publisher, geometry, 0.0, None)
+    fields = ['client', 'publisher', 'geometry', 'angle']
+    state = dataclasses.make_dataclass('Stream', fields)(client, publisher, geometry, 0.0)
     yield state
     client.close()
     for process in (planner, servo):
@@ -120,11 +121,10 @@ def _run_once(stream, disturb, offset_deg):
 
 
 def _clean_share(stream):
-    if stream.clean is None:
-        stream.clean, _ = _run(stream)
-        print(f'clean stream: {stream.clean:.2f} of the horizons published on time')
-        assert stream.clean >= 0.2, 'the clean stream itself was not planned'
-    return stream.clean
+    clean, _ = _run(stream)
+    print(f'clean stream: {clean:.2f} of the horizons published on time')
+    assert clean >= 0.2, 'the clean stream itself was not planned'
+    return clean
 
 
 def _stamped(offset_s):
@@ -169,7 +169,8 @@ def test_the_stream_recovers_after(stream, case):
           f'(clean {clean:.2f})')
     if rejection is not None:
         assert any(rejection in m for m in answers), answers
-    # 90 % of the clean share, less the counting noise of a share that is not 1 (on a
-    # busy machine): two standard deviations of a share over the counted poses.
+    # 75 % of the clean share, less the counting noise of a share that is not 1 (on a
+    # busy machine): two standard deviations of a share over the counted poses. A stream
+    # that does not recover publishes next to none on time.
     noise = 2 * np.sqrt(clean * (1 - clean) / (POSES - COUNTED))
-    assert share >= 0.9 * clean - noise
+    assert share >= 0.75 * clean - noise
