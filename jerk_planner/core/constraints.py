@@ -53,11 +53,11 @@ class Peaks:
 
 def _stationary_offsets(spline: KnotSpline):
     """Offset sigma in [0, h_i] of the velocity extremum on each interval, shape (n-1, N)."""
-    a = spline.accelerations[:-1]
     jerk = spline.jerks
-    with np.errstate(divide='ignore', invalid='ignore'):
-        sigma = np.where(jerk != 0, -a / jerk, 0.0)
-    return np.clip(sigma, 0.0, spline.intervals[:, None])
+    sigma = np.divide(-spline.accelerations[:-1], jerk, out=np.zeros_like(jerk),
+                      where=jerk != 0)
+    np.maximum(sigma, 0.0, out=sigma)
+    return np.minimum(sigma, spline.intervals[:, None], out=sigma)
 
 
 def interior_velocity_extrema(spline: KnotSpline) -> np.ndarray:
@@ -121,9 +121,9 @@ def limit_ratio_jacobian(spline: KnotSpline, sensitivity: SplineSensitivity,
 
 def exact_peaks(spline: KnotSpline, limits: Limits) -> Peaks:
     """Peaks over the whole trajectory from the knots and interval extrema (Eq. 16-19)."""
-    velocity = np.max(np.abs(np.vstack([spline.velocities, interior_velocity_extrema(spline)])),
-                      axis=0)
-    acceleration = np.max(np.abs(spline.accelerations), axis=0)
-    jerk = np.max(np.abs(spline.jerks), axis=0)
-    values = np.stack([velocity, acceleration, jerk])
+    values = np.empty((3, spline.jerks.shape[1]))
+    np.maximum(np.abs(spline.velocities).max(axis=0),
+               np.abs(interior_velocity_extrema(spline)).max(axis=0), out=values[0])
+    np.abs(spline.accelerations).max(axis=0, out=values[1])
+    np.abs(spline.jerks).max(axis=0, out=values[2])
     return Peaks(values, values / limits.as_rows())

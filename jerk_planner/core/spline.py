@@ -79,15 +79,16 @@ class KnotSpline:
         h = self.intervals[:, None]
         a = self.accelerations
         slopes = (self.positions[1:] - self.positions[:-1]) / h
-        start = slopes - h * (2 * a[:-1] + a[1:]) / 6
-        end = slopes[-1] + h[-1] * (a[-2] + 2 * a[-1]) / 6
+        velocities = np.empty_like(self.positions)
+        velocities[:-1] = slopes - h * (2 * a[:-1] + a[1:]) / 6
+        velocities[-1] = slopes[-1] + h[-1] * (a[-2] + 2 * a[-1]) / 6
         times = np.empty(self.intervals.size + 1)
         times[0] = 0.0
         np.cumsum(self.intervals, out=times[1:])
         object.__setattr__(self, 'times', times)
         object.__setattr__(self, 'slopes', slopes)
         object.__setattr__(self, 'jerks', (a[1:] - a[:-1]) / h)
-        object.__setattr__(self, 'velocities', np.vstack([start, end]))
+        object.__setattr__(self, 'velocities', velocities)
 
     @property
     def duration(self) -> float:
@@ -165,18 +166,23 @@ def _divided_difference_matrix(h):
     return G
 
 
-def _positions(waypoints, interior_accelerations, h, boundary):
-    c_s, beta_s, c_e, beta_e = _virtual_offsets(waypoints, h, boundary)
-    q_1 = c_s + beta_s * interior_accelerations[0]
-    q_last = c_e + beta_e * interior_accelerations[-1]
-    return np.vstack([waypoints[:1], q_1, waypoints[1:-1], q_last, waypoints[-1:]])
+def _with_virtual_knots(waypoints, first, last):
+    """Return the knots: the via points with ``first`` and ``last`` virtual ones, (m+2, N)."""
+    knots = np.empty((waypoints.shape[0] + 2, waypoints.shape[1]))
+    knots[0], knots[1], knots[2:-2], knots[-2], knots[-1] = (
+        waypoints[0], first, waypoints[1:-1], last, waypoints[-1])
+    return knots
 
 
-def _known_rhs(waypoints, h, boundary):
-    """Right-hand side with the virtual positions' known parts and the end accelerations."""
-    c_s, _, c_e, _ = _virtual_offsets(waypoints, h, boundary)
-    known = np.vstack([waypoints[:1], c_s, waypoints[1:-1], c_e, waypoints[-1:]])
-    rhs = _divided_difference_matrix(h) @ known
+def _known_rhs(known, h, boundary):
+    """
+    Right-hand side G q of the knots' known parts (:func:`_divided_difference_matrix`).
+
+    ``known`` holds the knots with the virtual positions' known parts c_s, c_e; the end
+    accelerations' terms are moved over too.
+    """
+    before, after = 6 / h[:-1, None], 6 / h[1:, None]
+    rhs = before * known[:-2] - (before + after) * known[1:-1] + after * known[2:]
     rhs[0] -= h[0] * boundary.start_acceleration
     rhs[-1] -= h[-1] * boundary.end_acceleration
     return rhs
@@ -201,9 +207,14 @@ def solve_spline(waypoints, intervals, boundary) -> KnotSpline:
 
     """
     h = np.asarray(intervals, dtype=float)
-    interior = _solve_tridiagonal(_continuity_matrix(h), _known_rhs(waypoints, h, boundary))
-    accelerations = np.vstack([boundary.start_acceleration, interior, boundary.end_acceleration])
-    positions = _positions(waypoints, interior, h, boundary)
+    c_s, beta_s, c_e, beta_e = _virtual_offsets(waypoints, h, boundary)
+    positions = _with_virtual_knots(waypoints, c_s, c_e)
+    interior = _solve_tridiagonal(_continuity_matrix(h), _known_rhs(positions, h, boundary))
+    accelerations = np.empty((h.size + 1, interior.shape[1]))
+    accelerations[0], accelerations[1:-1], accelerations[-1] = (
+        boundary.start_acceleration, interior, boundary.end_acceleration)
+    positions[1] += beta_s * interior[0]
+    positions[-2] += beta_e * interior[-1]
     return KnotSpline(h, positions, accelerations)
 
 
