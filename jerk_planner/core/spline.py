@@ -181,8 +181,7 @@ def _known_rhs(known, h, boundary):
     ``known`` holds the knots with the virtual positions' known parts c_s, c_e; the end
     accelerations' terms are moved over too.
     """
-    before, after = 6 / h[:-1, None], 6 / h[1:, None]
-    rhs = before * known[:-2] - (before + after) * known[1:-1] + after * known[2:]
+    rhs = _divided_difference_matrix(h) @ known
     rhs[0] -= h[0] * boundary.start_acceleration
     rhs[-1] -= h[-1] * boundary.end_acceleration
     return rhs
