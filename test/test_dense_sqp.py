@@ -211,3 +211,35 @@ def test_an_unconverged_minimum_time_is_moved_onto_its_active_rows_at_ipopts_t()
     assert planned.solver == 'dense_sqp' and planned.converged
     assert planned.execution_time <= ipopt.sum() + problem.servo_period * (1 + 1e-9)
     assert 'kept on its active limit rows (KKT residual' in planned.message
+
+
+def test_a_minimum_time_left_a_little_beyond_a_limit_is_stretched_onto_the_servo_grid():
+    """
+    The iterate moved onto its active rows is a KKT point 7e-5 beyond a limit.
+
+    It had gone to IPOPT (70 ms); kept at the next whole servo period, it is the plan.
+    """
+    problem = load_problem(Path(__file__).parent / 'data' / 'minimum_time_beyond_limit.yaml')
+    model = IntervalModel(problem)
+    shape = proportional_intervals(problem)
+    start = shape * scaled_feasible_time(problem, shape) / 2
+    start[0] = max(start[0] * 0.03, problem.min_interval)
+    result = dense_sqp.solve_dense(problem, model.spline(start), SOLVER_MARGIN,
+                                   max_iterations=MIN_TIME_DENSE_ITERATIONS[0],
+                                   jerk_weight=0.0, time_weight=1.0)
+    assert not result.converged
+    moved = vertex.onto_active_rows(model, result.intervals, SOLVER_MARGIN)
+    assert vertex.stationarity(model, moved) < STATIONARITY_TOLERANCE
+    assert 1.0 < exact_peaks(model.spline(moved), problem.limits).ratios.max() < 1.0001
+    stretched = vertex.stretched_within_limits(model, moved, SOLVER_MARGIN)
+    assert exact_peaks(model.spline(stretched), problem.limits).ratios.max() <= 1.0
+    on_grid = np.ceil(moved.sum() / problem.servo_period) * problem.servo_period
+    assert stretched.sum() == pytest.approx(on_grid, abs=1e-12)
+    # Beyond the band, no stretch.
+    assert vertex.stretched_within_limits(model, moved * 0.9, SOLVER_MARGIN) is None
+    ipopt = minimum_time_intervals(problem, FULL_SPACE)
+    planned = plan(problem)
+    assert planned.solver == 'dense_sqp' and planned.converged
+    assert 'stretched by' in planned.message
+    assert planned.execution_time <= ipopt.sum() + problem.servo_period * (1 + 1e-9)
+    assert_within_limits_on_samples(planned)

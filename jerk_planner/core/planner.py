@@ -980,7 +980,9 @@ def _minimum_time_dense(model, start, options, scaled=False):
     The minimum time is its intervals and result, or None. Where the SQP ends unconverged,
     its last iterate is moved onto its active limit rows (where it is beyond them) and kept
     if it is then within :data:`STATIONARITY_TOLERANCE` of a KKT point
-    (:mod:`.solvers.vertex`); its result says so. Otherwise the SQP runs again from its
+    (:mod:`.solvers.vertex`), on the next servo period or stretched in time where it is
+    still a little beyond a limit (:func:`.vertex.stretched_within_limits`); its result
+    says so. Otherwise the SQP runs again from its
     last iterate (:data:`.solvers.policy.MIN_TIME_DENSE_ITERATIONS`). ``scaled``: its
     variables are the intervals divided by each run's start (:func:`.dense_sqp.solve_dense`).
     """
@@ -995,9 +997,13 @@ def _minimum_time_dense(model, start, options, scaled=False):
         if not result.converged:
             intervals = vertex.onto_active_rows(model, result.intervals, SOLVER_MARGIN)
             residual = vertex.stationarity(model, intervals)
-            if residual <= STATIONARITY_TOLERANCE:
-                result = replace(result, intervals=intervals, converged=True, message=(
-                    f'{result.message}, {REPAIRED} (KKT residual {residual:.1e})'))
+            stretched = (vertex.stretched_within_limits(model, intervals, SOLVER_MARGIN)
+                         if residual <= STATIONARITY_TOLERANCE else None)
+            if stretched is not None:
+                stretch = stretched.sum() / intervals.sum() - 1
+                result = replace(result, intervals=stretched, converged=True, message=(
+                    f'{result.message}, {REPAIRED} (KKT residual {residual:.1e}'
+                    + (f', stretched by {stretch:.1e} to meet them)' if stretch else ')')))
         if result.converged or options.should_stop:
             break
         iterate = np.maximum(result.intervals, problem.min_interval)
