@@ -213,11 +213,12 @@ def test_an_unconverged_minimum_time_is_moved_onto_its_active_rows_at_ipopts_t()
     assert 'kept on its active limit rows (KKT residual' in planned.message
 
 
-def test_a_minimum_time_left_a_little_beyond_a_limit_is_stretched_onto_the_servo_grid():
+def test_a_minimum_time_left_a_little_beyond_a_limit_is_stretched_within_it():
     """
     The iterate moved onto its active rows is a KKT point 7e-5 beyond a limit.
 
-    It had gone to IPOPT (70 ms); kept at the next whole servo period, it is the plan.
+    It had gone to IPOPT (70 ms); stretched in time and moved back onto its rows, it is the
+    minimum time, a limit active.
     """
     problem = load_problem(Path(__file__).parent / 'data' / 'minimum_time_beyond_limit.yaml')
     model = IntervalModel(problem)
@@ -232,12 +233,13 @@ def test_a_minimum_time_left_a_little_beyond_a_limit_is_stretched_onto_the_servo
     assert vertex.stationarity(model, moved) < STATIONARITY_TOLERANCE
     assert 1.0 < exact_peaks(model.spline(moved), problem.limits).ratios.max() < 1.0001
     stretched = vertex.stretched_within_limits(model, moved, SOLVER_MARGIN)
-    assert exact_peaks(model.spline(stretched), problem.limits).ratios.max() <= 1.0
-    on_grid = np.ceil(moved.sum() / problem.servo_period) * problem.servo_period
-    assert stretched.sum() == pytest.approx(on_grid, abs=1e-12)
+    worst = exact_peaks(model.spline(stretched), problem.limits).ratios.max()
+    assert 1 - 1e-6 < worst <= 1.0
+    assert moved.sum() <= stretched.sum() <= moved.sum() * (1 + vertex.STRETCH_BAND)
     # Beyond the band, no stretch.
     assert vertex.stretched_within_limits(model, moved * 0.9, SOLVER_MARGIN) is None
     ipopt = minimum_time_intervals(problem, FULL_SPACE)
+    assert stretched.sum() == pytest.approx(ipopt.sum(), rel=1e-4)
     planned = plan(problem)
     assert planned.solver == 'dense_sqp' and planned.converged
     assert 'stretched by' in planned.message

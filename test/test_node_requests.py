@@ -125,14 +125,14 @@ def test_a_short_first_interval_reverses_at_once_where_the_shape_lets_the_start_
     assert result.execution_time <= polished.sum() * (1 + 1e-3) + problem.servo_period
 
 
-@pytest.mark.parametrize('index, solver', [(18, 'dense_sqp'), (128, 'dense_sqp'),
+@pytest.mark.parametrize('index, solver', [(58, 'dense_sqp'), (128, 'dense_sqp'),
                                            (79, 'full_space'), (154, 'full_space')])
 def test_a_dense_answer_far_longer_than_a_failed_starts_iterate_is_solved_again(
         recorded, index, solver):
     """
     The short first interval's SQP stops unconverged near T; the half shape's is longer.
 
-    From that iterate the SQP scaled by it answers 18 and 128; on 79 and 154 it fails, and
+    From that iterate the SQP scaled by it answers 58 and 128; on 79 and 154 it fails, and
     IPOPT does.
     """
     from jerk_planner.core import planner
@@ -222,7 +222,7 @@ def test_a_dense_minimum_time_beyond_the_feasible_start_is_dropped(recorded, mon
     assert result.feasible and result.execution_time < starts['scaled']().sum()
 
 
-@pytest.mark.parametrize('index', [35, 44, 147])
+@pytest.mark.parametrize('index', [44, 147])
 def test_where_no_dense_start_gives_a_minimum_the_sqp_scaled_by_the_iterate_does(
         recorded, monkeypatch, index):
     """IPOPT from the same iterate (20-60 ms) finds the same T; it does not run."""
@@ -249,13 +249,13 @@ def test_where_no_dense_start_gives_a_minimum_the_sqp_scaled_by_the_iterate_does
 
 
 @pytest.mark.parametrize('index, from_iterate', [(1, False), (5, False), (7, False),
-                                                 (2, True), (35, True)])
+                                                 (20, True), (9, True)])
 def test_a_fixed_time_near_its_minimum_is_solved_by_the_dense_sqp(
         recorded, index, from_iterate):
     """
     The proportional shape breaks the limits there; a dense minimum time starts it.
 
-    On requests 2 and 35 neither dense start converges to the minimum time; the first one's
+    On requests 20 and 9 neither dense start converges to the minimum time; the first one's
     last iterate, nearly feasible, is as good a start.
     """
     from jerk_planner.core import planner

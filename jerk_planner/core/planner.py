@@ -980,10 +980,10 @@ def _minimum_time_dense(model, start, options, scaled=False):
     The minimum time is its intervals and result, or None. Where the SQP ends unconverged,
     its last iterate is moved onto its active limit rows (where it is beyond them) and kept
     if it is then within :data:`STATIONARITY_TOLERANCE` of a KKT point
-    (:mod:`.solvers.vertex`), on the next servo period or stretched in time where it is
-    still a little beyond a limit (:func:`.vertex.stretched_within_limits`); its result
-    says so. Otherwise the SQP runs again from its
-    last iterate (:data:`.solvers.policy.MIN_TIME_DENSE_ITERATIONS`). ``scaled``: its
+    (:mod:`.solvers.vertex`), stretched in time where it is still a little beyond a limit
+    (:func:`.vertex.stretched_within_limits`); its result says so. Otherwise the SQP runs
+    again from its last iterate (:data:`.solvers.policy.MIN_TIME_DENSE_ITERATIONS`). A KKT
+    point the stretch does not rescue runs again too. ``scaled``: its
     variables are the intervals divided by each run's start (:func:`.dense_sqp.solve_dense`).
     """
     problem = model.problem

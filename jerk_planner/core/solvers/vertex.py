@@ -25,8 +25,7 @@ steps, and :func:`stationarity` says how far the point is from a KKT point of th
 time, the multipliers found by non-negative least squares (scipy's ``nnls``, an active-set
 method: 7 us on a 7 x 9 system, where the interior-point ``lsq_linear`` took 2.4 ms, and the
 same intervals on all 400 recorded and early-takeover node requests). A KKT point still a
-little beyond a limit is kept at the next servo period or stretched in time
-(:func:`stretched_within_limits`).
+little beyond a limit is stretched in time (:func:`stretched_within_limits`).
 """
 from __future__ import annotations
 
@@ -55,11 +54,10 @@ ON_LIMIT = 2
 AT_TIME_STEPS = 10
 #: :func:`stretched_within_limits` takes a point at most this far beyond a limit (ratio).
 STRETCH_BAND = 1e-3
-#: The powers of the worst ratio :func:`stretched_within_limits` stretches by, in turn:
-#: the time-scaling powers of jerk, acceleration and velocity rows.
-STRETCH_POWERS = (1 / 3, 1 / 2, 1)
-#: Stretches by the worst ratio after those, at most.
+#: Stretches by the worst ratio of :func:`stretched_within_limits`, at most, and the
+#: bisections of the least one (the band down to the margin: 1e-3 to 2e-7 in 13).
 STRETCHES = 3
+BISECTIONS = 16
 
 
 def onto_active_rows(model: IntervalModel, intervals, margin: float) -> np.ndarray:
@@ -125,35 +123,35 @@ def stretched_within_limits(model: IntervalModel, intervals, margin: float):
     For a point moved onto its active rows (:func:`onto_active_rows`) that is a KKT point
     but still a little beyond a limit (at most :data:`STRETCH_BAND`): its active rows nearly
     dependent, which the truncated least-norm steps meet only in the least-squares sense.
-    First at the next whole servo period of T, by the least-norm steps of
-    :func:`within_limits_at_time` (the plan's T is rounded up to it anyway). Then stretching
-    every interval by c, which divides a velocity ratio by c, an acceleration ratio by c^2
-    and a jerk ratio by c^3 at rest, and nearly so from a moving start: by the worst ratio
-    to the powers :data:`STRETCH_POWERS`, the least first, then by the worst ratio again,
-    at most :data:`STRETCHES` times; T grows by about 0.1 % at most. Checked on the rows
-    of ``model``; the planner verifies the spline.
+    Stretching every interval by c divides a velocity ratio by c, an acceleration ratio by
+    c^2 and a jerk ratio by c^3 at rest, and nearly so from a moving start: c is the worst
+    ratio, or its square or cube where that is not enough (:data:`STRETCHES`), so T grows
+    by about 0.1 % at most; then c is bisected (:data:`BISECTIONS`) until the worst ratio
+    is within :data:`ON_LIMIT` x ``margin`` of 1 (a minimum time has a limit active).
+    Checked on the rows of ``model``; the planner verifies the spline.
     """
     h = np.asarray(intervals, dtype=float)
-    worst = np.abs(model.limit_ratios(h)).max()
-    if worst <= 1.0:
+
+    def worst(stretch):
+        return np.abs(model.limit_ratios(h * stretch)).max()
+    excess = worst(1.0)
+    if excess <= 1.0:
         return h
-    if worst > 1 + STRETCH_BAND:
+    if excess > 1 + STRETCH_BAND:
         return None
-    period = model.problem.servo_period
-    on_grid = np.ceil(h.sum() / period - 1e-9) * period
-    moved = within_limits_at_time(model, h * (on_grid / h.sum()), margin)
-    if moved is not None:
-        return moved
-    for power in STRETCH_POWERS:
-        stretched = h * worst**power
-        if np.abs(model.limit_ratios(stretched)).max() <= 1.0:
-            return stretched
+    low, high = 1.0, excess
     for _ in range(STRETCHES):
-        h = h * worst
-        worst = np.abs(model.limit_ratios(h)).max()
-        if worst <= 1.0:
-            return h
-    return None
+        if worst(high) <= 1.0:
+            break
+        low, high = high, high * excess
+    else:
+        return None
+    for _ in range(BISECTIONS):
+        if worst(high) >= 1 - ON_LIMIT * margin:
+            break
+        middle = np.sqrt(low * high)
+        low, high = (low, middle) if worst(middle) <= 1.0 else (middle, high)
+    return h * high
 
 
 def _least_norm_step(model, h, ratios, aim, basis=None):
