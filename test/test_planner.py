@@ -14,6 +14,7 @@
 
 """Interval optimisation (paper Eq. 13-20): the paper's cases, modes, infeasibility."""
 import dataclasses
+from pathlib import Path
 
 from hypothesis import given, settings, strategies as st
 from jerk_planner.core import paper_cases, planner
@@ -22,6 +23,7 @@ from jerk_planner.core.planner import (evaluate, minimum_feasible_time, NEGLIGIB
                                        nominal_intervals, plan, PlanStatus,
                                        proportional_intervals)
 from jerk_planner.core.problem import Boundary, Limits, Mode, Problem
+from jerk_planner.core.problem_file import load_problem
 from jerk_planner.core.solvers.sqp import SolverOptions
 import numpy as np
 import pytest
@@ -328,3 +330,23 @@ def test_a_start_of_negligible_jerk_is_the_plan_and_within_that_of_the_optimum(
     monkeypatch.undo()
     solved = plan(_line_problem(2e-7)[0], initial_intervals=start, options=options)
     assert solved.converged and solved.solver != 'negligible_jerk' and solved.iterations > 0
+
+
+def test_an_interval_ipopt_returns_just_below_min_interval_is_usable():
+    """
+    IPOPT relaxes its bounds by 1e-8: the jerk optimum on the servo grid is still the plan.
+
+    Rejected, the minimum time had ended off the grid (T = 0.1515 s) after two more solves.
+    """
+    problem = load_problem(Path(__file__).parent / 'data' / 'minimum_time_at_min_interval.yaml')
+    model = planner._interval_model(problem, SolverOptions())
+    intervals, _ = planner._solve_min_time(model, SolverOptions())
+    assert intervals[0] == pytest.approx(problem.min_interval, abs=1e-7)
+    on_grid = np.ceil(intervals.sum() / problem.servo_period) * problem.servo_period
+    solved = planner._solve_fixed_time(model, on_grid, intervals * on_grid / intervals.sum(),
+                                       SolverOptions()).x * on_grid
+    assert problem.min_interval - 2e-8 <= solved[0] < problem.min_interval
+    assert planner._usable(problem, solved)
+    result = plan(problem)
+    assert result.feasible and result.execution_time == pytest.approx(on_grid, abs=1e-12)
+    assert_within_limits_on_samples(result)

@@ -1262,10 +1262,18 @@ def _infeasible_fixed_time(model, duration, h0, started, options):
                    converged=bool(minimax.converged))
 
 
+#: How far below ``min_interval`` a solver's interval may be, s: IPOPT relaxes its bounds
+#: by 1e-8 (its ``bound_relax_factor``), and an interval at a 1 ms ``min_interval`` comes
+#: back 1e-8 s below it. Taken for unusable, such an answer had sent a minimum time's T on
+#: the servo grid through three more IPOPT solves (50-70 ms each) and the plan to the
+#: infeasibility diagnosis; raised onto the bound, the spline broke a jerk limit by 6e-5.
+BOUND_RELAXATION = 2e-8
+
+
 def _usable(problem: Problem, intervals) -> bool:
-    """Whether a solver's intervals are finite and at least ``min_interval`` (to round-off)."""
-    return bool(np.all(np.isfinite(intervals))
-                and np.all(intervals >= problem.min_interval * (1 - 1e-6)))
+    """Whether a solver's intervals are finite and at least ``min_interval`` (to IPOPT's)."""
+    return bool(np.all(np.isfinite(intervals)) and np.all(
+        intervals >= problem.min_interval * (1 - 1e-6) - BOUND_RELAXATION))
 
 
 def _worst_ratio(model, intervals) -> float:
