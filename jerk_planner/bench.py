@@ -283,16 +283,43 @@ def _timed(function):
     return time.perf_counter() - started, result
 
 
-def node_request_rows(directory=NODE_REQUESTS, count=None):
-    """
-    Time the recorded node requests: min_time, and fixed_time at 1.02 x the minimum T.
+def recorded_requests(directory=NODE_REQUESTS, count=None) -> list[Problem]:
+    """Return the recorded node requests (``jerk-planner record-requests``), in order."""
+    return [load_problem(path) for path in sorted(Path(directory).glob('request_*.yaml'))[
+        :count]]
 
-    The default and the reduced formulation run side by side on every problem, on a quiet
-    machine and with one busy process per core; both are checked against the multi-start
-    reference (T within 0.1 % or one servo period; objective within 1e-6 relative).
+
+#: The early takeovers: 4-pose requests each taking over this long after the previous
+#: plan started, s, about as long as the node took to answer the one before (the latency
+#: rows send the next request once the plan has arrived).
+EARLY_TAKEOVER = 0.03
+
+
+def early_takeovers(count=None) -> list[Problem]:
     """
-    paths = sorted(Path(directory).glob('request_*.yaml'))[:count]
-    problems = [load_problem(path) for path in paths]
+    Return the minimum-time problems of 200 4-pose requests taking over 30 ms in.
+
+    Generated from seed 0 with the platform settings (:func:`.node_requests.roll_requests`),
+    as the node latency rows send them rather than the recorded ones (0.10-0.15 s).
+    """
+    from .core.node_requests import roll_requests
+    from .core.planner_settings import PlannerSettings
+    from .core.poses import ros_parameters
+    settings = PlannerSettings.from_parameters(ros_parameters(read_yaml(
+        config_path('stewart_platform.yaml'))))
+    return roll_requests(settings, count or 200, seed=0,
+                         takeover=(EARLY_TAKEOVER, EARLY_TAKEOVER), poses=(4, 4))
+
+
+def node_request_rows(problems, formulations=FORMULATIONS):
+    """
+    Time node requests: min_time, and fixed_time at 1.02 x the minimum T.
+
+    Each of ``formulations`` (the default first) runs on every problem side by side, on a
+    quiet machine and with one busy process per core; each is checked against the
+    multi-start reference (T within 0.1 % or one servo period; objective within 1e-6
+    relative).
+    """
     prepare_solvers(problems[0].joint_count, sorted({p.interval_count for p in problems}))
     references = [reference_minimum_time(problem) for problem in problems]
     fixed = [dataclasses.replace(problem, mode=Mode.FIXED_TIME,
@@ -302,7 +329,7 @@ def node_request_rows(directory=NODE_REQUESTS, count=None):
     rows = []
     for load in ('quiet', 'loaded'):
         with _busy_cores() if load == 'loaded' else contextlib.nullcontext():
-            for name, options in FORMULATIONS.items():
+            for name, options in formulations.items():
                 timed = [_timed(lambda: plan(problem, options=options)) for problem in problems]
                 timed_fixed = [_timed(lambda: plan(problem, options=options))
                                for problem in fixed]
@@ -329,6 +356,22 @@ def _node_request_row(name, load, problems, references, objectives, timed, timed
             'min_time_worst_request': worst,
             'fixed_time_ms': _percentiles(fixed_times),
             'fixed_time_at_reference': int(np.sum(objective_gap <= 1e-6))}
+
+
+def _node_request_table(rows):
+    """Return the header and rows of a table of :func:`node_request_rows`."""
+    default = {r['load']: r for r in rows if r['formulation'] == 'default'}
+    return (['formulation', 'load', 'min_time p50 / p99 / max [ms]', 'p50 / default p50',
+             'T at the reference', 'worst T / reference', 'fixed_time p50 / p99 / max [ms]',
+             'p50 / default p50', 'objective at the reference'],
+            [[r['formulation'], r['load'],
+              ' / '.join(f'{v:.1f}' for v in r['min_time_ms'].values()),
+              f"{r['min_time_ms']['p50'] / default[r['load']]['min_time_ms']['p50']:.1f}x",
+              f"{r['min_time_at_reference']} of {r['problems']}",
+              f"{r['min_time_worst_ratio']:.2f} (request {r['min_time_worst_request']})",
+              ' / '.join(f'{v:.1f}' for v in r['fixed_time_ms'].values()),
+              f"{r['fixed_time_ms']['p50'] / default[r['load']]['fixed_time_ms']['p50']:.1f}x",
+              f"{r['fixed_time_at_reference']} of {r['problems']}"] for r in rows])
 
 
 def _percentiles(values):
@@ -665,23 +708,16 @@ def _sections(args):
            [[r['problem'], f"{r['ours_s']:.4g} ({r['ours_status']})", f"{r['ruckig_s']:.4g}",
              f"{r['toppra_s']:.4g}", f"{r['toppra_peak_jerk_ratio']:.3g}"] for r in minimum],
            'minimum_time', minimum)
-    requests = node_request_rows(count=args.node_requests)
-    default = {r['load']: r for r in requests if r['formulation'] == 'default'}
+    requests = node_request_rows(recorded_requests(count=args.node_requests))
     yield ("The node's own requests (test/data/node_requests: moving starts, reversals, "
            'T near its minimum): min_time and fixed_time at 1.02 x the minimum, against a '
            'multi-start reference; quiet and with one busy process per core',
-           ['formulation', 'load', 'min_time p50 / p99 / max [ms]', 'p50 / default p50',
-            'T at the reference', 'worst T / reference', 'fixed_time p50 / p99 / max [ms]',
-            'p50 / default p50', 'objective at the reference'],
-           [[r['formulation'], r['load'],
-             ' / '.join(f'{v:.1f}' for v in r['min_time_ms'].values()),
-             f"{r['min_time_ms']['p50'] / default[r['load']]['min_time_ms']['p50']:.1f}x",
-             f"{r['min_time_at_reference']} of {r['problems']}",
-             f"{r['min_time_worst_ratio']:.2f} (request {r['min_time_worst_request']})",
-             ' / '.join(f'{v:.1f}' for v in r['fixed_time_ms'].values()),
-             f"{r['fixed_time_ms']['p50'] / default[r['load']]['fixed_time_ms']['p50']:.1f}x",
-             f"{r['fixed_time_at_reference']} of {r['problems']}"] for r in requests],
-           'node_requests', requests)
+           *_node_request_table(requests), 'node_requests', requests)
+    early = node_request_rows(early_takeovers(count=args.node_requests),
+                              {'default': FORMULATIONS['default']})
+    yield ('Early takeovers (4-pose requests taking over 30 ms into the previous plan, as the '
+           'latency rows below send them): the default formulation as above',
+           *_node_request_table(early), 'early_takeovers', early)
     messages = message_rows(args.repeats)
     yield ('Building and serializing a trajectory message',
            ['message', 'numpy CDR [ms]', 'rclpy objects + serialize [ms]', 'ratio'],

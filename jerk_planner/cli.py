@@ -28,6 +28,7 @@ from .bags.bag import BagError
 from .bags.bag_analysis import COMMAND_TOPIC, FEEDBACK_TOPIC
 from .config_files import config_path
 from .core import paper_cases
+from .core.node_requests import POSE_COUNTS, TAKEOVER_RANGE
 from .core.planner import compile_solvers, plan as plan_problem, prepare_solvers
 from .core.poses import load_platform, load_pose_problem
 from .core.problem import LIMIT_NAMES, ProblemError
@@ -221,14 +222,25 @@ def command_record_requests(args):
     if settings.platform is None:
         raise CommandError(f'{args.params_file}: has no platform.* parameters to turn the '
                            'roll poses into strokes')
+    takeover, poses = tuple(args.takeover), tuple(args.poses)
+    if not 0 <= takeover[0] <= takeover[1]:
+        raise CommandError(f'--takeover: need 0 <= FIRST <= LAST, got {takeover[0]:g} '
+                           f'{takeover[1]:g}')
+    if not 1 <= poses[0] <= poses[1]:
+        raise CommandError(f'--poses: need 1 <= FEWEST <= MOST, got {poses[0]} {poses[1]}')
+    defaults = {'takeover': TAKEOVER_RANGE, 'poses': POSE_COUNTS}
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    problems = roll_requests(settings, args.count, args.seed)
+    problems = roll_requests(settings, args.count, args.seed, takeover, poses)
+    options = ''.join(f' --{name} {values[0]:g} {values[1]:g}' for name, values in (
+        ('takeover', takeover), ('poses', poses)) if values != defaults[name])
     for index, problem in enumerate(problems):
         path = out / f'request_{index:03d}.yaml'
-        path.write_text(f'# jerk-planner record-requests --seed {args.seed}, request {index}\n'
-                        + yaml.safe_dump(problem_to_mapping(problem), sort_keys=False,
-                                         default_flow_style=None), encoding='utf-8')
+        path.write_text(f'# jerk-planner record-requests --seed {args.seed}{options}, request '
+                        f'{index}\n' + yaml.safe_dump(problem_to_mapping(problem),
+                                                      sort_keys=False,
+                                                      default_flow_style=None),
+                        encoding='utf-8')
     print(f'wrote {len(problems)} problems to {out}')
     return 0
 
@@ -368,6 +380,13 @@ def build_parser():
                         metavar='YAML', help='planner parameters with a platform')
     record.add_argument('--count', type=int, default=200, help='requests (default 200)')
     record.add_argument('--seed', type=int, default=0, help='random seed (default 0)')
+    record.add_argument('--takeover', type=float, nargs=2, default=TAKEOVER_RANGE,
+                        metavar=('FIRST', 'LAST'),
+                        help='each request takes over between these times after the '
+                             'previous plan started, s (default %(default)s)')
+    record.add_argument('--poses', type=int, nargs=2, default=POSE_COUNTS,
+                        metavar=('FEWEST', 'MOST'),
+                        help='poses per request (default %(default)s)')
     record.add_argument('--out', required=True, metavar='DIR', help='folder for the files')
     record.set_defaults(run=command_record_requests)
     return parser

@@ -62,6 +62,28 @@ def test_record_requests_writes_what_roll_requests_returns(tmp_path):
                               problem.boundary.start_acceleration)
 
 
+def test_record_requests_takes_the_takeover_and_pose_counts(tmp_path, capsys):
+    """The early takeovers of the bench: 4 poses each, 30 ms into the previous plan."""
+    assert main(['record-requests', '--count', '3', '--takeover', '0.03', '0.03', '--poses',
+                 '4', '4', '--out', str(tmp_path)]) == 0
+    settings = PlannerSettings.from_parameters(ros_parameters(read_yaml(
+        config_path('stewart_platform.yaml'))))
+    problems = roll_requests(settings, 3, 0, (0.03, 0.03), (4, 4))
+    paths = sorted(tmp_path.glob('*.yaml'))
+    assert '--takeover 0.03 0.03 --poses 4 4, request 1' in paths[1].read_text().splitlines()[0]
+    for path, problem in zip(paths, problems):
+        assert np.array_equal(load_problem(path).waypoints, problem.waypoints)
+        assert problem.waypoints.shape[0] == 5
+    # Taking over earlier, the second request starts nearer the first one's start.
+    later = roll_requests(settings, 2, 0, (0.12, 0.12), (4, 4))[1]
+    assert np.any(problems[1].boundary.start_velocity)
+    assert (np.abs(problems[1].waypoints[0]).max() < np.abs(later.waypoints[0]).max())
+    for arguments, field in ((['--takeover', '0.2', '0.1'], '--takeover'),
+                             (['--poses', '0', '4'], '--poses')):
+        assert main(['record-requests', *arguments, '--out', str(tmp_path)]) != 0
+        assert field in capsys.readouterr().err
+
+
 def test_every_recorded_minimum_time_has_a_limit_active(recorded):
     """A shorter T would break a limit: at the minimum one peak is at its limit."""
     slack = []

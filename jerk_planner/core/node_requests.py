@@ -61,13 +61,16 @@ def minimum_time_problem(settings: PlannerSettings, waypoints, start: MotionStat
                    max_execution_time=settings.max_execution_time)
 
 
-def roll_requests(settings: PlannerSettings, count: int, seed: int = 0) -> list[Problem]:
+def roll_requests(settings: PlannerSettings, count: int, seed: int = 0,
+                  takeover=TAKEOVER_RANGE, poses=POSE_COUNTS) -> list[Problem]:
     """
     Return the minimum-time problems of ``count`` consecutive roll requests.
 
     Each request's plan comes from :func:`.request.plan_request` with ``settings``, as in
     the node, so each problem starts from the state the previous plan commands at its
     takeover. The problems depend on the planner only through those earlier plans.
+    ``takeover``: the range of the takeover, s after the previous plan's start;
+    ``poses``: of the poses per request (:data:`TAKEOVER_RANGE`, :data:`POSE_COUNTS`).
     """
     geometry = settings.platform
     rng = np.random.default_rng(seed)
@@ -77,11 +80,11 @@ def roll_requests(settings: PlannerSettings, count: int, seed: int = 0) -> list[
     problems = []
     for index in range(count):
         target = (-1) ** index * rng.uniform(*ROLL_RANGE_DEG)
-        poses = int(rng.integers(POSE_COUNTS[0], POSE_COUNTS[1] + 1))
-        waypoints = roll_poses(geometry, roll, target, poses)
+        count_of_poses = int(rng.integers(poses[0], poses[1] + 1))
+        waypoints = roll_poses(geometry, roll, target, count_of_poses)
         roll = target
         problems.append(minimum_time_problem(settings, waypoints, start))
         running = plan_request(replace(settings, solver_time_budget=0.0), waypoints,
                                start=start, cycle=settings.instruction_cycle)
-        start = MotionState.of_plan(running, rng.uniform(*TAKEOVER_RANGE))
+        start = MotionState.of_plan(running, rng.uniform(*takeover))
     return problems
