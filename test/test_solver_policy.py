@@ -23,7 +23,7 @@ from jerk_planner.core.solvers.policy import for_parts, solvers
 from jerk_planner.core.solvers.sqp import SolverOptions
 import numpy as np
 import pytest
-from support import smooth_problem
+from support import assert_within_limits_on_samples, smooth_problem
 
 pytestmark = pytest.mark.skipif(not full_space.available(), reason='needs casadi')
 SMALL = smooth_problem(dense_sqp.DENSE_MAX_INTERVALS - 1, 1.0)
@@ -183,3 +183,47 @@ def test_an_infeasible_long_first_part_falls_back_to_two_parts(monkeypatch):
     assert settings.part_size == 4 and result.feasible
     assert [points for points, _ in solved[:3]] == [13, parts.MOVING_START_PARTS * 4 + 1, 5]
     assert solved[1][1].feasible
+
+
+def test_a_first_part_that_stays_infeasible_stops_merging_and_the_path_is_stretched(
+        monkeypatch):
+    """
+    The first part fails until its gaps are 10 % longer: the path is stretched, not solved whole.
+
+    Merged on to the whole path, one such request spent 24 s in IPOPT, then 14 s on the
+    whole path's minimum time.
+    """
+    from jerk_planner.config_files import config_path
+    from jerk_planner.core import parts, request
+    from jerk_planner.core.node_requests import roll_poses
+    from jerk_planner.core.planner import PlanStatus
+    from jerk_planner.core.planner_settings import PlannerSettings
+    from jerk_planner.core.poses import ros_parameters
+    from jerk_planner.core.problem_file import read_yaml
+    from jerk_planner.core.request import MotionState, plan_request
+    settings = PlannerSettings.from_parameters(ros_parameters(read_yaml(
+        config_path('stewart_platform.yaml'))))
+    cycle = settings.instruction_cycle
+    running = plan_request(settings, roll_poses(settings.platform, 0.0, 2.0, 100), cycle=cycle)
+    start = MotionState.of_plan(running, 0.03)
+    first_parts, plan_part = [], parts.plan
+
+    def planned(problem, **kwargs):
+        result = plan_part(problem, **kwargs)
+        if np.array_equal(problem.waypoints[0], start.positions):
+            gaps = problem.waypoints.shape[0] - 1
+            first_parts.append(gaps)
+            if problem.execution_time < 1.05 * cycle * gaps:
+                result = replace(result, status=PlanStatus.INFEASIBLE)
+        return result
+    monkeypatch.setattr(parts, 'plan', planned)
+    monkeypatch.setattr(request, '_fastest', lambda *args: pytest.fail('whole minimum time'))
+    result = plan_request(settings, roll_poses(settings.platform, 0.3, -2.0, 100),
+                          start=start, cycle=cycle)
+    assert result.feasible
+    assert result.execution_time == pytest.approx(2.2, abs=1e-9)
+    assert result.message.startswith('extended T from 2 s to 2.2 s (the nominal times '
+                                     'stretched by 1.1, planned in parts)')
+    assert max(first_parts) <= parts.MAX_PART_GAPS < 100
+    assert first_parts.count(max(first_parts)) == 1
+    assert_within_limits_on_samples(result)

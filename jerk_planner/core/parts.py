@@ -21,8 +21,9 @@ parts join with equal position, velocity and acceleration, so the whole trajecto
 C2. Each part keeps its nominal duration, so the path keeps its timing at every junction.
 
 A part whose limits cannot hold in its nominal time absorbs the next part, and so on
-until it can; at the end of the path, it absorbs the parts before it instead. Only the
-junctions inside a merged part lose their timing. From a moving start (a replan taking
+until it can; at the end of the path, it absorbs the parts before it instead; a part that
+still cannot at :data:`MAX_PART_GAPS` gaps makes the path infeasible. Only the junctions
+inside a merged part lose their timing. From a moving start (a replan taking
 over a running plan) the first part spans at least two parts' gaps
 (:data:`MOVING_START_PARTS`) and 0.2 s (:data:`MOVING_START_TIME`): a first part of one
 part's gaps mostly cannot take the start's motion in its nominal time, and IPOPT took
@@ -117,6 +118,13 @@ MOVING_START_PARTS = 2
 #: start's motion plays out over more gaps; the slowest request 138, 156, 279, 212 rather
 #: than 157, 573, 273, 266 ms. 0.25 and 0.3 s (4 parts) took more iterations than 0.2.
 MOVING_START_TIME = 0.2
+#: A part absorbs the next (or, at the path's end, the previous) parts only while it spans
+#: at most this many gaps. On 600 of the planner node's 100-pose requests at the 20 ms
+#: cycle taking over 0-40 ms after the previous plan's answer, no part of more than 20 gaps
+#: was feasible where a smaller one was not; one request, whose first part could not take
+#: the start's reversal in its nominal time, had merged on to the whole path (100 gaps) and
+#: spent 24 s in IPOPT at its cap before its extension.
+MAX_PART_GAPS = 20
 
 
 def _moving_start_span(times, junctions) -> int:
@@ -201,10 +209,12 @@ def plan_in_parts(problem: Problem, part_size: int, times=None,
             shorter = solve(0, MOVING_START_PARTS)
             if shorter.feasible:
                 result, last_index = shorter, MOVING_START_PARTS
-        while not result.feasible and last_index < end:
+        while (not result.feasible and last_index < end
+               and junctions[last_index + 1] - junctions[first_index] <= MAX_PART_GAPS):
             last_index += 1
             result = solve(first_index, last_index)
-        while not result.feasible and parts:
+        while (not result.feasible and last_index == end and parts
+               and junctions[end] - junctions[starts[-1]] <= MAX_PART_GAPS):
             parts.pop()
             first_index = starts.pop()
             result = solve(first_index, end)

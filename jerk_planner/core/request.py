@@ -262,7 +262,8 @@ def _plan_or_extend(problem, settings, options, times):
     infeasible, so its minimum time is solved first: an infeasible request then costs that
     solve and one fixed-time solve, not a failed solve at its own T as well (a 20 ms
     instruction cycle with ``extend_time``). Otherwise the minimum time is solved only
-    after a failed solve.
+    after a failed solve; a path planned in parts is first stretched in time
+    (:data:`PART_STRETCHES`).
     """
     free = replace(problem, anchoring=None)
     fastest = None
@@ -278,6 +279,9 @@ def _plan_or_extend(problem, settings, options, times):
     earlier = 0 if fastest is None else fastest.iterations
     if result.status is not PlanStatus.INFEASIBLE:
         return replace(result, iterations=earlier + result.iterations)
+    stretched = _stretched_in_parts(problem, settings, options, times, result)
+    if stretched is not None:
+        return stretched
     if fastest is None:
         fastest = _fastest(free, options)
     if not fastest.feasible:
@@ -286,6 +290,44 @@ def _plan_or_extend(problem, settings, options, times):
                                f'to: {fastest.message}')
     extended = _extended(free, settings, options, fastest)
     return replace(extended, iterations=result.iterations + extended.iterations)
+
+
+#: Factors a path planned in parts is stretched by, in turn, its nominal times with it,
+#: where it is infeasible at its own T, before the whole path's minimum time is solved: a
+#: first part that cannot take a reversing start's motion in its nominal time mostly can
+#: with 10 % more, where the minimum time of a 100-pose path (101 intervals, IPOPT from
+#: each of its starts, then SLSQP) had taken 14 s.
+PART_STRETCHES = (1.1, 1.25, 1.5, 2.0)
+
+
+def _stretched_in_parts(problem, settings, options, times, failed):
+    """
+    Return the first feasible plan in parts at T stretched by :data:`PART_STRETCHES`.
+
+    None for a path planned whole, or where no stretch is feasible. Its message says it
+    was extended, and by how much; its iterations include ``failed``'s.
+    """
+    gaps = problem.waypoints.shape[0] - 1
+    if not (settings.part_size and gaps > settings.part_size):
+        return None
+    iterations = failed.iterations
+    options = replace(options, diagnose_infeasible=False)
+    for factor in PART_STRETCHES:
+        duration = _round_up(problem.execution_time * factor, settings.servo_period)
+        scale = duration / problem.execution_time
+        anchoring = problem.anchoring
+        if anchoring is not None:
+            anchoring = replace(anchoring, nominal_times=anchoring.nominal_times * scale)
+        result = _solve(replace(problem, execution_time=duration, anchoring=anchoring),
+                        settings, options, None if times is None else times * scale)
+        iterations += result.iterations
+        if result.feasible:
+            return replace(result, iterations=iterations, message=(
+                f'extended T from {problem.execution_time:g} s to {duration:g} s (the nominal '
+                f'times stretched by {scale:.3g}, planned in parts): {result.message}'))
+        if options.should_stop:
+            break
+    return None
 
 
 def _fastest(problem, options):
