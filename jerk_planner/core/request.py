@@ -243,10 +243,16 @@ def _stretched(problem, settings, options, result):
                    min_feasible_time=anchoring.duration)
 
 
+def _in_parts(problem, settings) -> bool:
+    """Whether ``problem`` is planned in parts (``settings.part_size``, paper Eq. 11-12)."""
+    gaps = problem.waypoints.shape[0] - 1
+    return bool(settings.part_size and gaps > settings.part_size
+                and problem.mode is Mode.FIXED_TIME)
+
+
 def _solve(problem, settings, options, times, start=None):
     """Plan whole or in parts; ``start``: intervals (s) that start a whole, unanchored plan."""
-    gaps = problem.waypoints.shape[0] - 1
-    if settings.part_size and gaps > settings.part_size and problem.mode is Mode.FIXED_TIME:
+    if _in_parts(problem, settings):
         return plan_in_parts(problem, settings.part_size, times, options)
     if problem.anchoring is not None:
         start = None
@@ -279,9 +285,9 @@ def _plan_or_extend(problem, settings, options, times):
     earlier = 0 if fastest is None else fastest.iterations
     if result.status is not PlanStatus.INFEASIBLE:
         return replace(result, iterations=earlier + result.iterations)
-    stretched = _stretched_in_parts(problem, settings, options, times, result)
-    if stretched is not None:
-        return stretched
+    result = _stretched_in_parts(problem, settings, options, times, result)
+    if result.feasible:
+        return result
     if fastest is None:
         fastest = _fastest(free, options)
     if not fastest.feasible:
@@ -304,12 +310,12 @@ def _stretched_in_parts(problem, settings, options, times, failed):
     """
     Return the first feasible plan in parts at T stretched by :data:`PART_STRETCHES`.
 
-    None for a path planned whole, or where no stretch is feasible. Its message says it
-    was extended, and by how much; its iterations include ``failed``'s.
+    Its message says it was extended, and by how much. Otherwise ``failed`` itself, the
+    plan at the request's own T (also for a path planned whole); the iterations of every
+    stretch tried are added to either.
     """
-    gaps = problem.waypoints.shape[0] - 1
-    if not (settings.part_size and gaps > settings.part_size):
-        return None
+    if not _in_parts(problem, settings):
+        return failed
     iterations = failed.iterations
     options = replace(options, diagnose_infeasible=False)
     for factor in PART_STRETCHES:
@@ -327,7 +333,7 @@ def _stretched_in_parts(problem, settings, options, times, failed):
                 f'times stretched by {scale:.3g}, planned in parts): {result.message}'))
         if options.should_stop:
             break
-    return None
+    return replace(failed, iterations=iterations)
 
 
 def _fastest(problem, options):

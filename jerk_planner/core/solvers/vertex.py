@@ -140,17 +140,23 @@ def stretched_within_limits(model: IntervalModel, intervals, margin: float):
     if excess > 1 + STRETCH_BAND:
         return None
     low, high = 1.0, excess
-    for _ in range(STRETCHES):
-        if worst(high) <= 1.0:
+    at_high = worst(high)
+    for _ in range(STRETCHES - 1):
+        if at_high <= 1.0:
             break
         low, high = high, high * excess
-    else:
+        at_high = worst(high)
+    if at_high > 1.0:
         return None
     for _ in range(BISECTIONS):
-        if worst(high) >= 1 - ON_LIMIT * margin:
+        if at_high >= 1 - ON_LIMIT * margin:
             break
         middle = np.sqrt(low * high)
-        low, high = (low, middle) if worst(middle) <= 1.0 else (middle, high)
+        at_middle = worst(middle)
+        if at_middle <= 1.0:
+            high, at_high = middle, at_middle
+        else:
+            low = middle
     return h * high
 
 
