@@ -245,3 +245,42 @@ def test_a_minimum_time_left_a_little_beyond_a_limit_is_stretched_within_it():
     assert 'stretched by' in planned.message
     assert planned.execution_time <= ipopt.sum() + problem.servo_period * (1 + 1e-9)
     assert_within_limits_on_samples(planned)
+
+
+def test_a_minimum_time_whose_stretch_breaks_a_limit_is_solved_on_the_servo_grid(monkeypatch):
+    """
+    A KKT point 1.4e-4 beyond a jerk limit, which stretching in time takes beyond another.
+
+    The moving start plays out longer when the first intervals stretch. The jerk optimum
+    at the next servo period meets every limit; without it, IPOPT had run (45 ms).
+    """
+    problem = load_problem(Path(__file__).parent / 'data'
+                           / 'minimum_time_stretch_breaks_a_limit.yaml')
+    model = IntervalModel(problem)
+    shape = proportional_intervals(problem)
+    iterate = shape * scaled_feasible_time(problem, shape) / 2
+    iterate[0] = max(iterate[0] * 0.03, problem.min_interval)
+    for cap in MIN_TIME_DENSE_ITERATIONS:
+        result = dense_sqp.solve_dense(problem, model.spline(iterate), SOLVER_MARGIN,
+                                       max_iterations=cap, jerk_weight=0.0, time_weight=1.0)
+        iterate = np.maximum(result.intervals, problem.min_interval)
+    assert not result.converged
+    moved = vertex.onto_active_rows(model, result.intervals, SOLVER_MARGIN)
+    assert vertex.stationarity(model, moved) < STATIONARITY_TOLERANCE
+    assert 1.0 < exact_peaks(model.spline(moved), problem.limits).ratios.max() < 1.001
+    assert vertex.stretched_within_limits(model, moved, SOLVER_MARGIN) is None
+    ipopt = minimum_time_intervals(problem, FULL_SPACE)
+    solve_full_space = full_space.solve_full_space
+    ipopt_runs = []
+    monkeypatch.setattr(full_space, 'solve_full_space', lambda *args, **kwargs: (
+        ipopt_runs.append(args), solve_full_space(*args, **kwargs))[1])
+    planned = plan(problem)
+    assert ipopt_runs == []
+    assert planned.solver == 'dense_sqp' and planned.converged
+    assert 'towards the jerk optimum on the servo grid' in planned.message
+    assert ipopt.sum() <= planned.execution_time <= ipopt.sum() + problem.servo_period
+    assert_within_limits_on_samples(planned)
+    # Before the servo grid, a minimum time: a limit active.
+    fastest = minimum_time_intervals(problem)
+    assert 1 - 1e-6 < exact_peaks(model.spline(fastest), problem.limits).ratios.max() <= 1.0
+    assert fastest.sum() <= ipopt.sum() * (1 + 1e-3)

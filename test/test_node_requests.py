@@ -177,13 +177,15 @@ def test_where_no_dense_start_gives_a_minimum_ipopt_starts_from_the_shortest_nea
     """
     Request 44: the half shape's iterate is at the other kind of minimum, 2 x longer.
 
-    The scaled SQP from the shortest iterate solves 44 itself (the next test); here it is
+    The scaled SQP from the shortest iterate solves 44 itself (the next test), and the
+    first start's KKT point, moved within the limits, is the slower minimum; here both are
     left out, so that IPOPT runs.
     """
     from jerk_planner.core import planner
     from jerk_planner.core.constraints import limit_ratios
     problem = recorded[44]
     model = planner._interval_model(problem, SolverOptions())
+    monkeypatch.setattr(planner, '_kkt_point_within_limits', lambda *args: None)
     dense = planner._minimum_time_dense
     monkeypatch.setattr(planner, '_minimum_time_dense',
                         lambda model, start, options, scaled=False: (None, start) if scaled
@@ -247,13 +249,21 @@ def test_a_dense_minimum_time_beyond_the_feasible_start_is_dropped(recorded, mon
 @pytest.mark.parametrize('index', [44, 147])
 def test_where_no_dense_start_gives_a_minimum_the_sqp_scaled_by_the_iterate_does(
         recorded, monkeypatch, index):
-    """IPOPT from the same iterate (20-60 ms) finds the same T; it does not run."""
+    """
+    IPOPT from the same iterate (20-60 ms) finds the same T; it does not run.
+
+    On request 44 the half shape's KKT point, moved within the limits, is the slower
+    minimum, and the scaled SQP from the other start's iterate then runs in the same way
+    (:data:`.planner.SLOWER_BASIN`); left out here, no start gives a minimum.
+    """
     from jerk_planner.core import planner
     problem = recorded[index]
     model = planner._interval_model(problem, SolverOptions())
     starts = planner._minimum_time_starts(model, lambda: None)
-    iterates = [planner._minimum_time_dense(model, starts[name](), SolverOptions())
-                for name in planner.MIN_TIME_DENSE_STARTS]
+    with monkeypatch.context() as left_out:
+        left_out.setattr(planner, '_kkt_point_within_limits', lambda *args: None)
+        iterates = [planner._minimum_time_dense(model, starts[name](), SolverOptions())
+                    for name in planner.MIN_TIME_DENSE_STARTS]
     assert all(found is None for found, _ in iterates)
     shortest = min((iterate for _, iterate in iterates), key=np.sum)
     unscaled, _ = planner._minimum_time_dense(model, shortest, SolverOptions())

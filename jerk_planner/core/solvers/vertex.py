@@ -148,16 +148,44 @@ def stretched_within_limits(model: IntervalModel, intervals, margin: float):
         at_high = worst(high)
     if at_high > 1.0:
         return None
+    return h * _bisected(worst, low, high, at_high, margin,
+                         lambda low, high: np.sqrt(low * high))
+
+
+def towards_within_limits(model: IntervalModel, beyond, within, margin: float):
+    """
+    Return the point (s) nearest ``beyond`` on the segment to ``within`` meeting every limit.
+
+    ``beyond`` is a little beyond a limit, ``within`` meets every one: the segment is
+    bisected (:data:`BISECTIONS`) until the worst ratio is within :data:`ON_LIMIT` x
+    ``margin`` of 1, so that a limit is active.
+    """
+    beyond, within = (np.asarray(h, dtype=float) for h in (beyond, within))
+
+    def worst(share):
+        return np.abs(model.limit_ratios(beyond + share * (within - beyond))).max()
+    share = _bisected(worst, 0.0, 1.0, worst(1.0), margin, lambda low, high: (low + high) / 2)
+    return beyond + share * (within - beyond)
+
+
+def _bisected(worst, low, high, at_high, margin, middle_of):
+    """
+    Return ``high`` moved towards ``low`` while ``worst`` of it stays within the limits.
+
+    ``worst(high)`` (``at_high``) is at most 1 and ``worst(low)`` above it; halves
+    :data:`BISECTIONS` times at most, at ``middle_of(low, high)``, until the worst ratio
+    at ``high`` is within :data:`ON_LIMIT` x ``margin`` of 1.
+    """
     for _ in range(BISECTIONS):
         if at_high >= 1 - ON_LIMIT * margin:
             break
-        middle = np.sqrt(low * high)
+        middle = middle_of(low, high)
         at_middle = worst(middle)
         if at_middle <= 1.0:
             high, at_high = middle, at_middle
         else:
             low = middle
-    return h * high
+    return high
 
 
 def _least_norm_step(model, h, ratios, aim, basis=None):
