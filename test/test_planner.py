@@ -350,3 +350,30 @@ def test_an_interval_ipopt_returns_just_below_min_interval_is_usable():
     result = plan(problem)
     assert result.feasible and result.execution_time == pytest.approx(on_grid, abs=1e-12)
     assert_within_limits_on_samples(result)
+
+
+def test_a_fixed_time_near_its_minimum_starts_from_a_minimum_time_that_ran_away_no_more(
+        monkeypatch):
+    """
+    At 1.02 x its minimum T, from a moving start: the first dense minimum time runs to hours.
+
+    The next start's minimum time, stretched to T, starts the dense SQP, which solves it;
+    from the first start's iterate IPOPT found T locally infeasible and SLSQP took 0.4 s.
+    """
+    problem = load_problem(Path(__file__).parent / 'data' / 'fixed_time_near_minimum.yaml')
+    minimum = planner.minimum_time_intervals(dataclasses.replace(
+        problem, mode=Mode.MIN_TIME, execution_time=None))
+    assert problem.execution_time == pytest.approx(1.02 * minimum.sum(), rel=1e-3)
+    reference = plan(problem, initial_intervals=minimum,
+                     options=SolverOptions(formulation='full_space'))
+    assert reference.feasible
+    slsqp_runs = []
+    minimize_sqp = planner.minimize_sqp
+    monkeypatch.setattr(planner, 'minimize_sqp', lambda *args, **kwargs: (
+        slsqp_runs.append(args), minimize_sqp(*args, **kwargs))[1])
+    result = plan(problem)
+    assert slsqp_runs == []
+    assert result.status is PlanStatus.OK and result.converged
+    assert result.solver == 'dense_sqp'
+    assert result.objective <= reference.objective * (1 + 1e-6)
+    assert_within_limits_on_samples(result)

@@ -938,14 +938,21 @@ def _start_near_minimum_time(model, h0, options):
     T near its minimum) it breaks the limits and the dense SQP often fails from it; the dense
     SQP's minimum time, a few milliseconds, then starts it instead when it is no longer than
     T (:func:`.solvers.policy.minimum_time_first`): from the first of its starts that gives
-    one or a nearly feasible last iterate (:func:`_nearly_feasible`), which is as good a
-    start. Where that iterate is longer than T, the SQP scaled by it runs from there, as
-    where no start gives a minimum time (:func:`_minimum_time_dense_starts`). On the
+    one, or a nearly feasible last iterate (:func:`_nearly_feasible`) that meets every
+    limit once stretched to T, which is as good a start; failing that, the stretched
+    iterate nearest to the limits. Where an iterate is longer than T, the SQP scaled by it
+    runs from there, as where no start gives a minimum time
+    (:func:`_minimum_time_dense_starts`), and the next start follows where that fails too
+    (an iterate had run to hours). On the
     recorded node requests at 1.02 x their minimum T: the dense SQP solves 195 of 200 from
     it (190 without the scaled run, 118 from the shape), 198 at the reference's objective;
     with the minimum time itself required (both starts, then IPOPT), 197 at the reference,
     one at 3.8 x its objective, p90 14 rather than 10 ms; with the scaled run from every
-    nearly feasible iterate, 197 solved but 197 at the reference (request 68 at 3.8 x).
+    nearly feasible iterate, 197 solved but 197 at the reference (request 68 at 3.8 x). On
+    the early takeovers (:func:`jerk_planner.bench.early_takeovers`) at 1.02 x: 200 at the
+    reference rather than 198 with the first nearly feasible iterate stretched whatever
+    its limits, IPOPT 6 rather than 10 times and SLSQP never rather than 3 times (0.13-0.8
+    s each); on the recorded ones IPOPT 3 rather than 4 times, the same 198.
     """
     problem = model.problem
     duration = h0.sum()
@@ -954,18 +961,26 @@ def _start_near_minimum_time(model, h0, options):
     starts = _minimum_time_starts(model, lambda: None)
     if not minimum_time_first(problem, starts['scaled']().sum()):
         return h0
+    beyond = []
     for name in MIN_TIME_DENSE_STARTS:
         if options.should_stop:
-            return h0
+            break
         found, iterate = _minimum_time_dense(model, starts[name](), options)
         fastest = found[0] if found is not None else (
             iterate if _nearly_feasible(model, iterate) else None)
         if found is None and fastest is not None and fastest.sum() > duration:
             scaled, _ = _minimum_time_dense(model, iterate, options, scaled=True)
             fastest = fastest if scaled is None else scaled[0]
-        if fastest is not None:
-            return h0 if fastest.sum() > duration else fastest * (duration / fastest.sum())
-    return h0
+            found = scaled
+        if fastest is None or (found is None and fastest.sum() > duration):
+            continue
+        if fastest.sum() > duration:
+            return h0
+        stretched = fastest * (duration / fastest.sum())
+        if found is not None or np.abs(model.limit_ratios(stretched)).max() <= 1.0:
+            return stretched
+        beyond.append(stretched)
+    return min(beyond, key=lambda h: np.abs(model.limit_ratios(h)).max(), default=h0)
 
 
 def _nearly_feasible(model, intervals) -> bool:
