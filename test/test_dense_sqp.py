@@ -284,3 +284,27 @@ def test_a_minimum_time_whose_stretch_breaks_a_limit_is_solved_on_the_servo_grid
     fastest = minimum_time_intervals(problem)
     assert 1 - 1e-6 < exact_peaks(model.spline(fastest), problem.limits).ratios.max() <= 1.0
     assert fastest.sum() <= ipopt.sum() * (1 + 1e-3)
+
+
+def test_the_servo_grid_repair_of_a_kkt_point_runs_neither_ipopt_nor_slsqp(monkeypatch):
+    """
+    The dense SQP does not find the jerk optimum at the next servo period here.
+
+    With IPOPT (locally infeasible) and SLSQP after it, the repair had taken 0.37 s; the
+    SQP runs on instead, as without the repair.
+    """
+    from jerk_planner.core import planner
+    problem = load_problem(Path(__file__).parent / 'data'
+                           / 'minimum_time_grid_repair_fails.yaml')
+    ipopt = minimum_time_intervals(problem, FULL_SPACE)
+    fallbacks = []
+    solve_full_space, minimize_sqp = full_space.solve_full_space, planner.minimize_sqp
+    monkeypatch.setattr(full_space, 'solve_full_space', lambda *args, **kwargs: (
+        fallbacks.append('full_space'), solve_full_space(*args, **kwargs))[1])
+    monkeypatch.setattr(planner, 'minimize_sqp', lambda *args, **kwargs: (
+        fallbacks.append('reduced'), minimize_sqp(*args, **kwargs))[1])
+    planned = plan(problem)
+    assert fallbacks == []
+    assert planned.solver == 'dense_sqp' and planned.converged
+    assert ipopt.sum() <= planned.execution_time <= ipopt.sum() + problem.servo_period
+    assert_within_limits_on_samples(planned)

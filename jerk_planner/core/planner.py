@@ -1041,17 +1041,20 @@ def _kkt_point_within_limits(model, intervals, options):
 
     Where stretching it in time breaks another limit (a moving start: a row that grows
     with the first intervals), the jerk optimum at the next whole number of servo periods
-    (:func:`_on_servo_grid`), a T that the plan gets anyway, meets every limit; the point
+    (:func:`_on_servo_grid` at the first period, the dense SQP alone: with IPOPT and SLSQP
+    after it, one such repair had taken 0.37 s; at later periods an early takeover's T
+    came out 2 ms above IPOPT's), a T that the plan gets anyway, meets every limit; the point
     nearest the KKT point on the way there that meets them has a limit active
-    (:func:`.vertex.towards_within_limits`), a minimum time. On 200
-    4-pose requests of the latency bench's kind (1-3 deg rolls, taking over 12-30 ms into
-    the previous plan), IPOPT's minimum time ran twice rather than 4 times (117 rather
-    than 208 iterations), the dense SQP's 8641 rather than 9049, the same T on all; on the
-    recorded and early-takeover requests, IPOPT once fewer, the same T.
+    (:func:`.vertex.towards_within_limits`), a minimum time. On 1400 4-pose requests of the
+    latency bench's kind (7 chains of 200 1-3 deg rolls, each taking over 12-30 ms into
+    the previous plan), IPOPT's minimum time ran 19 rather than 33 times (1154 rather than
+    1953 iterations, at 0.7-1 ms each), the dense SQP's iterations 4 % fewer, the same T
+    on all; on the recorded and early-takeover requests the same solves.
     """
     if np.abs(model.limit_ratios(intervals)).max() > 1 + vertex.STRETCH_BAND:
         return None
-    moved = _on_servo_grid(model, intervals, options)
+    moved = _on_servo_grid(model, intervals, replace(options, fall_back=False),
+                           periods=1)
     if not _exactly_feasible(model.spline(moved), model.problem):
         return None
     nearest = vertex.towards_within_limits(model, intervals, moved, SOLVER_MARGIN)
@@ -1073,7 +1076,7 @@ def _minimum_time_in_full_space(model, start, options, cap=None):
     return result.intervals, _as_sqp_result(result)
 
 
-def _on_servo_grid(model, intervals, options):
+def _on_servo_grid(model, intervals, options, periods=GRID_STEPS):
     """
     Intervals whose total T is a whole number of servo periods, at or just above their own.
 
@@ -1083,8 +1086,8 @@ def _on_servo_grid(model, intervals, options):
     are stretched instead, so that the start's motion plays out as at the minimum; where
     that breaks one too, least-norm steps that keep T move the uniformly stretched
     intervals within the limits (:func:`.vertex.within_limits_at_time`); failing that, the
-    jerk optimum at that T is solved, and then at each of the next :data:`GRID_STEPS`
-    periods. Returns ``intervals`` itself when none of these meets every limit. On the 200
+    jerk optimum at that T is solved, and then at each of the next periods, ``periods``
+    in all. Returns ``intervals`` itself when none of these meets every limit. On the 200
     recorded node requests and 200 taking over 30 ms into the previous plan, the uniform
     stretch holds on 296 of 400 and the later one on 72 of the other 104, each solve there
     having taken 9 ms on average (up to 40, with IPOPT). Of the solves left, the steps
@@ -1097,7 +1100,7 @@ def _on_servo_grid(model, intervals, options):
     problem = model.problem
     period = problem.servo_period
     steps = np.ceil(intervals.sum() / period - 1e-9)
-    for extra in range(GRID_STEPS):
+    for extra in range(periods):
         duration = (steps + extra) * period
         stretched = intervals * (duration / intervals.sum())
         if _exactly_feasible(model.spline(stretched), problem):
