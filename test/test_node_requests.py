@@ -471,3 +471,26 @@ def test_a_requests_solve_time_covers_its_minimum_time_and_its_fixed_time_solve(
                                   cycle=settings.instruction_cycle)
     assert result.feasible and 'extended T' in result.message and len(fastest) == 1
     assert result.solve_time_s >= fastest[0].solve_time_s
+
+
+def test_ipopt_finds_the_faster_minimum_from_the_iterate_with_its_real_intervals_stretched(
+        monkeypatch):
+    """
+    The SQP's minimum lets the start's motion play out: 0.38 s, where 0.207 s is feasible.
+
+    From the other start's iterate itself (0.151 s, a little beyond a limit) IPOPT stops at
+    its cap; from it with all but its first interval 1.3 x longer it finds 0.207 s.
+    """
+    from jerk_planner.core import planner
+    from jerk_planner.core.problem_file import load_problem
+    problem = load_problem(Path(__file__).parent / 'data' / 'minimum_time_fast_basin.yaml')
+    result = plan(problem)
+    assert result.solver == 'full_space' and result.converged
+    assert result.execution_time < 0.21
+    samples = result.samples
+    for values, limit in ((samples.velocities, problem.limits.velocity),
+                          (samples.accelerations, problem.limits.acceleration),
+                          (samples.jerks, problem.limits.jerk)):
+        assert np.all(np.abs(values) <= limit * (1 + 1e-9))
+    monkeypatch.setattr(planner, 'FAST_BASIN_STRETCH', 1.0)
+    assert plan(problem).execution_time > 0.37

@@ -48,8 +48,9 @@ from .objective import jerk_integral, jerk_integral_gradient
 from .problem import LIMIT_NAMES, Mode, Problem, ProblemError
 from .sampling import sample, sampled_peaks, Samples, within_limits
 from .solvers import dense_sqp, full_space, vertex
-from .solvers.policy import (ITERATE_DRIFT, MIN_TIME_DENSE_ITERATIONS, MIN_TIME_DENSE_STARTS,
-                             MIN_TIME_STARTS, MIN_TIME_UNCAPPED_STARTS, minimum_time_first,
+from .solvers.policy import (FAST_BASIN_STRETCH, ITERATE_DRIFT, MIN_TIME_DENSE_ITERATIONS,
+                             MIN_TIME_DENSE_STARTS, MIN_TIME_STARTS, MIN_TIME_UNCAPPED_STARTS,
+                             minimum_time_first,
                              minimum_time_iterations, SLOWER_BASIN, SLOWER_BASIN_RATIO,
                              solvers)
 from .solvers.sqp import IntervalModel, minimize_sqp, Preempted, SolverOptions, SqpResult
@@ -872,8 +873,9 @@ def _minimum_time_dense_starts(model, starts, options):
     The minimum time is its intervals and result, or None. Where an earlier start's last
     iterate, nearly feasible, is much shorter than the answer
     (:data:`.solvers.policy.SLOWER_BASIN`), the answer is likely the slower kind of local
-    minimum: the SQP scaled by that iterate, or where it fails IPOPT from there, replaces
-    it if it finds a shorter T (of the recorded requests, 6 of 8 without IPOPT). Where no start
+    minimum: the SQP scaled by that iterate, or where it fails IPOPT from that iterate with
+    its real intervals stretched (:data:`.solvers.policy.FAST_BASIN_STRETCH`), replaces it
+    if it finds a shorter T (of the recorded requests, 6 of 8 without IPOPT). Where no start
     gives one, the SQP runs once more from the shortest last iterate that nearly meets
     every limit (within :data:`.solvers.policy.SLOWER_BASIN_RATIO`), its variables scaled
     by that iterate (:func:`.dense_sqp.solve_dense`); where that fails too, the second
@@ -909,11 +911,19 @@ def _minimum_time_dense_starts(model, starts, options):
         if found[0].sum() > SLOWER_BASIN * iterate.sum() and not options.should_stop:
             faster, _ = _minimum_time_dense(model, iterate, options, scaled=True)
             if faster is None or faster[0].sum() >= found[0].sum():
-                faster = _minimum_time_in_full_space(model, iterate, options,
-                                                     minimum_time_iterations(model.problem))
+                faster = _minimum_time_in_full_space(
+                    model, _later_stretched(iterate, FAST_BASIN_STRETCH), options,
+                    minimum_time_iterations(model.problem))
             if faster is not None and faster[0].sum() < found[0].sum():
                 return faster, None
     return found, None
+
+
+def _later_stretched(intervals, stretch):
+    """Return ``intervals`` (s) with all but the first, virtual, one ``stretch`` x longer."""
+    later = np.array(intervals, dtype=float)
+    later[1:] *= stretch
+    return later
 
 
 def _beyond_feasible_start(intervals, starts) -> bool:

@@ -25,8 +25,9 @@ fixed_time, more intervals                        full_space, reduced, start
 fixed_time, a part of a long path (paper Eq. 11)  full_space, start (:func:`for_parts`;
                                                   a part that fails is merged)
 min_time, up to :data:`DENSE_MAX_INTERVALS`        dense_sqp from :data:`MIN_TIME_DENSE_STARTS`
-                                                  (dense_sqp scaled, then full_space, from
-                                                  an earlier start's iterate where the
+                                                  (dense_sqp scaled, then full_space
+                                                  stretched, :data:`FAST_BASIN_STRETCH`,
+                                                  from an earlier start's iterate where the
                                                   answer is :data:`SLOWER_BASIN` longer);
                                                   failing that, dense_sqp scaled, then
                                                   full_space, from their shortest nearly
@@ -96,6 +97,17 @@ SLOWER_BASIN = 1.3
 #: converges at 0.474 s: at 2.0 the request had 0.474 s, and its fixed T at 1.02 x the
 #: reference 3.8 x the reference's jerk integral.
 SLOWER_BASIN_RATIO = 2.5
+#: Where the SQP scaled by such an iterate does not find the faster minimum either, IPOPT
+#: starts from the iterate with all but its first, virtual, interval this many times
+#: longer: the start's motion plays out in the first as at the iterate, and the rest has
+#: the time that the iterate, a little beyond a limit, lacked. On 7 chains of 200 4-pose
+#: requests of the latency rows' kind (1-3 deg rolls, each taking over 12-30 ms into the
+#: previous plan), IPOPT from the iterate itself found the faster minimum on 3 of the 8
+#: requests where it ran, from this stretch on 7 (T 0.17-0.22 s against 0.32-0.40 s from
+#: the SQP), the same IPOPT iterations in all (1325 on those chains and the recorded and
+#: early-takeover sets). 1.15, 1.5 and 2 each missed another of the 8; 1.3 then 1.5 where
+#: 1.3 fails found the eighth too, at twice the IPOPT time where neither does (150 ms).
+FAST_BASIN_STRETCH = 1.3
 #: Where no dense start gives a minimum time, and the dense SQP scaled by it fails too,
 #: IPOPT's first start is the shortest of their last iterates that meet every limit to
 #: :data:`SLOWER_BASIN_RATIO` (the numbers below: IPOPT without the scaled run): the SQP
