@@ -50,9 +50,8 @@ from .sampling import sample, sampled_peaks, Samples, within_limits
 from .solvers import dense_sqp, full_space, vertex
 from .solvers.policy import (FAST_BASIN_STRETCH, ITERATE_DRIFT, MIN_TIME_DENSE_ITERATIONS,
                              MIN_TIME_DENSE_STARTS, MIN_TIME_STARTS, MIN_TIME_UNCAPPED_STARTS,
-                             minimum_time_first,
-                             minimum_time_iterations, SLOWER_BASIN, SLOWER_BASIN_RATIO,
-                             solvers)
+                             minimum_time_first, minimum_time_iterations, SLOWER_BASIN,
+                             SLOWER_BASIN_RATIO, solvers)
 from .solvers.sqp import IntervalModel, minimize_sqp, Preempted, SolverOptions, SqpResult
 from .spline import KnotSpline
 
@@ -1008,10 +1007,10 @@ def _minimum_time_dense(model, start, options, scaled=False):
     (:mod:`.solvers.vertex`), stretched in time where it is still a little beyond a limit
     (:func:`.vertex.stretched_within_limits`), or where that breaks another limit, moved
     towards the jerk optimum on the servo grid (:func:`_kkt_point_within_limits`); its
-    result says so. Otherwise
-    the SQP runs again from its last iterate (:data:`.solvers.policy.MIN_TIME_DENSE_ITERATIONS`).
-    A KKT point neither rescues runs again too. ``scaled``: its
-    variables are the intervals divided by each run's start (:func:`.dense_sqp.solve_dense`).
+    result says so. Otherwise the SQP runs again from its last iterate
+    (:data:`.solvers.policy.MIN_TIME_DENSE_ITERATIONS`); a KKT point neither rescues runs
+    again too. ``scaled``: its variables are the intervals divided by each run's start
+    (:func:`.dense_sqp.solve_dense`).
     """
     problem = model.problem
     iterate = np.maximum(start, problem.min_interval)
@@ -1053,8 +1052,8 @@ def _kkt_point_within_limits(model, intervals, options):
     with the first intervals), the jerk optimum at the next whole number of servo periods
     (:func:`_on_servo_grid` at the first period, the dense SQP alone: with IPOPT and SLSQP
     after it, one such repair had taken 0.37 s; at later periods an early takeover's T
-    came out 2 ms above IPOPT's), a T that the plan gets anyway, meets every limit; the point
-    nearest the KKT point on the way there that meets them has a limit active
+    came out 2 ms above IPOPT's), a T that the plan gets anyway, meets every limit; the
+    point nearest the KKT point on the way there that meets them has a limit active
     (:func:`.vertex.towards_within_limits`), a minimum time. On 1400 4-pose requests of the
     latency bench's kind (7 chains of 200 1-3 deg rolls, each taking over 12-30 ms into
     the previous plan), IPOPT's minimum time ran 19 rather than 33 times (1154 rather than

@@ -25,7 +25,9 @@ steps, and :func:`stationarity` says how far the point is from a KKT point of th
 time, the multipliers found by non-negative least squares (scipy's ``nnls``, an active-set
 method: 7 us on a 7 x 9 system, where the interior-point ``lsq_linear`` took 2.4 ms, and the
 same intervals on all 400 recorded and early-takeover node requests). A KKT point still a
-little beyond a limit is stretched in time (:func:`stretched_within_limits`).
+little beyond a limit is stretched in time (:func:`stretched_within_limits`), or moved
+along the segment to a point that meets every limit until one is active
+(:func:`towards_within_limits`).
 """
 from __future__ import annotations
 
