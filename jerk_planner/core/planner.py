@@ -986,10 +986,11 @@ def _start_near_minimum_time(model, h0, options):
         if fastest.sum() > duration:
             return h0
         stretched = fastest * (duration / fastest.sum())
-        if found is not None or np.abs(model.limit_ratios(stretched)).max() <= 1.0:
+        worst = np.abs(model.limit_ratios(stretched)).max()
+        if found is not None or worst <= 1.0:
             return stretched
-        beyond.append(stretched)
-    return min(beyond, key=lambda h: np.abs(model.limit_ratios(h)).max(), default=h0)
+        beyond.append((worst, stretched))
+    return min(beyond, key=lambda pair: pair[0], default=(None, h0))[1]
 
 
 def _nearly_feasible(model, intervals) -> bool:
@@ -1114,8 +1115,7 @@ def _on_servo_grid(model, intervals, options, periods=GRID_STEPS):
         stretched = intervals * (duration / intervals.sum())
         if _exactly_feasible(model.spline(stretched), problem):
             return stretched
-        later = intervals.copy()
-        later[1:] *= (duration - later[0]) / later[1:].sum()
+        later = _later_stretched(intervals, (duration - intervals[0]) / intervals[1:].sum())
         if _exactly_feasible(model.spline(later), problem):
             return later
         moved = vertex.within_limits_at_time(model, stretched, SOLVER_MARGIN)
