@@ -142,6 +142,27 @@ def test_a_failed_dense_solve_falls_back_to_ipopt(monkeypatch):
     assert result.objective == pytest.approx(plan(problem).objective, rel=1e-6)
 
 
+def test_a_failed_qp_reads_the_same_on_a_solvers_first_solve_and_later(monkeypatch):
+    """Recorded request 11's second SQP run ends in a failed QP after one iteration."""
+    problem = load_problem(Path(__file__).parent / 'data' / 'node_requests' /
+                           'request_011.yaml')
+    runs = []
+    solve_dense = dense_sqp.solve_dense
+
+    def recorded(*args, **kwargs):
+        result = solve_dense(*args, **kwargs)
+        runs[-1].append((result.iterations, result.message))
+        return result
+
+    monkeypatch.setattr(dense_sqp, 'solve_dense', recorded)
+    dense_sqp.forget_solvers()
+    for _ in range(2):
+        runs.append([])
+        plan(problem)
+    assert runs[0] == runs[1]
+    assert (1, dense_sqp.QP_FAILED) in runs[0]
+
+
 def _built_solvers():
     return (dense_sqp._interpreted.cache_info().currsize,
             {key: id(solver) for key, solver in dense_sqp._loaded.items()},

@@ -69,6 +69,8 @@ MAX_ITERATIONS = 40
 SOLVER = 'dense_sqp'
 #: casadi's status when the SQP step vanished before the dual tolerance was met.
 STALLED = 'Search_Direction_Becomes_Too_Small'
+#: The status of a solve that ended where a QP failed.
+QP_FAILED = 'QP failed'
 #: Backtracking steps of the line search (casadi's default, 3, took failed steps anyway and
 #: solved 14 of those 40 node requests; 10 solves 38).
 LINE_SEARCH_STEPS = 10
@@ -149,10 +151,32 @@ def _solver(interval_count: int, joint_count: int, max_iterations: int, toleranc
             path = _library(interval_count, joint_count)
             if path.exists():
                 solver = _loaded[key] = _load(path, max_iterations, tolerance)
+                if solver is not None:
+                    _settled(solver, interval_count, joint_count)
                 compiled.mark_used(path)
         if solver is not None:
             return solver
     return _interpreted(*key)
+
+
+def _settled(solver, interval_count: int, joint_count: int):
+    """
+    Return ``solver`` after one trivial solve, so that its status is never unset.
+
+    casadi's ``sqpmethod`` (3.8) leaves a solve's status as it was where a QP failed:
+    unset on a solver's first solve (its stats then cannot be read, nor its iterations),
+    the previous solve's on later ones, so that the same solve read ``QP failed`` with -1
+    iterations or another solve's status with its own count. The trivial problem (every
+    via point and boundary 0, unit limits and intervals) is at its optimum at the start.
+    """
+    count, n = interval_count, joint_count
+    parameters = np.concatenate([np.zeros((count - 1 + 4) * n), np.ones(3 * n), [1.0, 0.0],
+                                 np.ones(count)])
+    rows = solver.size_out('g')[0] - 1
+    solver(x0=np.ones(count), p=parameters, lbx=np.zeros(count), ubx=np.full(count, np.inf),
+           lbg=np.concatenate([[count], np.full(rows, -1.0)]),
+           ubg=np.concatenate([[count], np.full(rows, 1.0)]))
+    return solver
 
 
 def _library(interval_count: int, joint_count: int):
@@ -250,9 +274,9 @@ def _interpreted(interval_count: int, joint_count: int, max_iterations: int,
     """
     import casadi as ca
     built = _built(interval_count, joint_count)
-    return ca.nlpsol(SOLVER, 'sqpmethod', built.oracle(), {
+    return _settled(ca.nlpsol(SOLVER, 'sqpmethod', built.oracle(), {
         **_options(max_iterations, tolerance), 'hess_lag': built.get_function('nlp_hess_l'),
-        'jac_fg': built.get_function('nlp_jac_fg')})
+        'jac_fg': built.get_function('nlp_jac_fg')}), interval_count, joint_count)
 
 
 def prepare(interval_count: int, joint_count: int, max_iterations: int = MAX_ITERATIONS,
@@ -416,11 +440,11 @@ def solve_dense(problem: Problem, start: KnotSpline, margin: float,
                     lbg=np.concatenate([total[:1], np.full(rows, -shrink)]),
                     ubg=np.concatenate([total[1:], np.full(rows, shrink)]))
     intervals = np.asarray(result['x']).ravel() * scale
-    try:
-        stats = solver.stats()
-    except RuntimeError:
-        # sqpmethod leaves its status unset when a QP fails (casadi 3.8).
-        return NlpResult(intervals, False, -1, 'QP failed', SOLVER)
-    status = str(stats['return_status'])
-    return NlpResult(intervals, bool(stats['success']), int(stats['iter_count']), status,
-                     SOLVER)
+    stats = solver.stats()
+    iterations = int(stats['iter_count'])
+    # A QP failed where the Hessian was evaluated for an iteration that never ended: the
+    # status is then the previous solve's (:func:`_settled`).
+    if stats['n_call_nlp_hess_l'] > iterations:
+        return NlpResult(intervals, False, iterations, QP_FAILED, SOLVER)
+    return NlpResult(intervals, bool(stats['success']), iterations,
+                     str(stats['return_status']), SOLVER)
