@@ -163,6 +163,21 @@ def test_a_failed_qp_reads_the_same_on_a_solvers_first_solve_and_later(monkeypat
     assert (1, dense_sqp.QP_FAILED) in runs[0]
 
 
+def test_the_minimum_time_stops_where_its_step_vanishes(monkeypatch):
+    """Recorded request 149: at its vertex the SQP went on in steps of 1e-9 s (23 in all)."""
+    problem = load_problem(Path(__file__).parent / 'data' / 'node_requests' /
+                           'request_149.yaml')
+    results = []
+    for step in (dense_sqp.MIN_TIME_STEP_SIZE, 1e-10):
+        monkeypatch.setattr(dense_sqp, 'MIN_TIME_STEP_SIZE', step)
+        dense_sqp.forget_solvers()
+        results.append(plan(problem))
+    dense_sqp.forget_solvers()
+    assert results[0].iterations <= 12 < 20 <= results[1].iterations
+    assert results[0].execution_time == pytest.approx(results[1].execution_time, abs=1e-12)
+    assert results[0].status is PlanStatus.OK
+
+
 def _built_solvers():
     return (dense_sqp._interpreted.cache_info().currsize,
             {key: id(solver) for key, solver in dense_sqp._loaded.items()},
@@ -181,8 +196,9 @@ def test_prepared_solvers_are_the_ones_a_plan_then_uses(compiled, tmp_path, monk
         assert compile_solvers(problem.joint_count, [count]) == {count: compiled_module.COMPILED}
     prepare_solvers(problem.joint_count, [problem.interval_count])
     built = _built_solvers()
-    # One solver of each iteration cap: fixed time, and the minimum time's two runs.
-    caps = len({dense_sqp.MAX_ITERATIONS, *MIN_TIME_DENSE_ITERATIONS})
+    # One solver of each iteration cap (fixed time, and the minimum time's two runs) for T
+    # fixed and for T free.
+    caps = 2 * len({dense_sqp.MAX_ITERATIONS, *MIN_TIME_DENSE_ITERATIONS})
     assert built[0] == (not compiled) * caps and len(built[1]) == compiled * caps
     assert built[2] == 1
     assert plan(problem).status is PlanStatus.OK

@@ -80,8 +80,8 @@ TRAJECTORY_QOS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
                             reliability=ReliabilityPolicy.RELIABLE,
                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
 MAX_PLANNING_ATTEMPTS = 4
-#: Problem sizes whose solvers are built at start-up (6 joints: 0.13 s with the dense SQP's
-#: libraries in the solver cache, 0.3-0.4 s without): requests of 1-6 poses from a moving
+#: Problem sizes whose solvers are built at start-up (6 joints: 0.16 s with the dense SQP's
+#: libraries in the solver cache, 0.6 s without): requests of 1-6 poses from a moving
 #: start (a via point more). They are built before the node subscribes: built on the
 #: planning thread, they held up a request sent at once (0.29 s).
 #: Their dense SQP is then compiled in the background where the solver cache lacks it.

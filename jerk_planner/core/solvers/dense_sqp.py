@@ -121,6 +121,19 @@ def _spline_expressions(h, waypoints, boundary):
     return positions, accelerations
 
 
+#: With T free (``time_weight``) the SQP ends as stalled (:data:`STALLED`) where its step
+#: (the largest change of a variable, s or the share of a scale) is below this, not
+#: casadi's default of 1e-10: the minimum time crawls on at its vertex in steps of 1e-9 s
+#: while its objective no longer changes. On 7 chains of 200 4-pose requests of the
+#: latency bench's kind, the requests' SQP iterations 52934 rather than 60675, on 200
+#: taking over late 6806 rather than 8249, on the recorded and early-takeover requests 2-7 %
+#: fewer at their minimum T and at 1.02 x it; the same T on all 2400 and the same IPOPT
+#: runs but one fewer on one chain. The jerk integral at the minimum T came out higher on 3
+#: of the 1600 chain requests (1e-5, 0.15 % and 1.4 %: the polish starts from another
+#: point of the same T). With 1e-6, 2 requests of one chain ended in the slower local
+#: minimum (T 0.36 s rather than 0.18); at a fixed T, 1e-8 saved 0.3 % of the iterations
+#: and raised the jerk integral of 5 requests by 1-2 %.
+MIN_TIME_STEP_SIZE = 1e-7
 #: The dual tolerance is this many times the primal one. The dual infeasibility (the
 #: gradient of the Lagrangian, objective divided by its start value) stalls at 1-2e-10 by
 #: round-off, and the line search then fails (``Search_Direction_Becomes_Too_Small``):
@@ -136,21 +149,22 @@ _loaded = {}
 
 
 def _solver(interval_count: int, joint_count: int, max_iterations: int, tolerance: float,
-            use_compiled: bool = True):
+            free_time: bool = False, use_compiled: bool = True):
     """
     Return the SQP solver of one problem size: compiled once its library is in the cache.
 
     A library compiled by :func:`compile_solver` (in this process or another) is loaded at
     the first solve that finds it; until then, and with ``use_compiled`` False, the solver
     is the one casadi interprets (:data:`_interpreted`), with the same results.
+    ``free_time``: the solver of problems with T free (:data:`MIN_TIME_STEP_SIZE`).
     """
-    key = (interval_count, joint_count, max_iterations, tolerance)
+    key = (interval_count, joint_count, max_iterations, tolerance, free_time)
     if use_compiled:
         solver = _loaded.get(key)
         if solver is None and key not in _loaded:
             path = _library(interval_count, joint_count)
             if path.exists():
-                solver = _loaded[key] = _load(path, max_iterations, tolerance)
+                solver = _loaded[key] = _load(path, max_iterations, tolerance, free_time)
                 if solver is not None:
                     _settled(solver, interval_count, joint_count)
                 compiled.mark_used(path)
@@ -186,23 +200,25 @@ def _library(interval_count: int, joint_count: int):
                                  interval_count, joint_count)
 
 
-def _load(path, max_iterations: int, tolerance: float):
+def _load(path, max_iterations: int, tolerance: float, free_time: bool):
     """Return the solver whose functions are in the library at ``path``, or None."""
     import casadi as ca
     try:
-        return ca.nlpsol(SOLVER, 'sqpmethod', str(path), _options(max_iterations, tolerance))
+        return ca.nlpsol(SOLVER, 'sqpmethod', str(path),
+                         _options(max_iterations, tolerance, free_time))
     except RuntimeError as error:
         logger.warning('cannot load %s, the dense SQP stays interpreted: %s', path, error)
         return None
 
 
-def _options(max_iterations: int, tolerance: float) -> dict:
+def _options(max_iterations: int, tolerance: float, free_time: bool = False) -> dict:
     """Return the options of casadi's ``sqpmethod``."""
     return {'qpsol': 'daqp', 'qpsol_options': {'error_on_fail': False},
             'convexify_strategy': 'eigen-clip', 'max_iter_ls': LINE_SEARCH_STEPS,
             'max_iter': max_iterations,
             'tol_pr': tolerance, 'tol_du': DUAL_TOLERANCE_FACTOR * tolerance,
             'error_on_fail': False,
+            **({'min_step_size': MIN_TIME_STEP_SIZE} if free_time else {}),
             'print_header': False, 'print_iteration': False, 'print_status': False,
             'print_time': False,
             # A line-search trial step can make the spline NaN (casadi then shortens the
@@ -262,9 +278,9 @@ def _built(interval_count: int, joint_count: int):
     return _built_solvers[key]
 
 
-@functools.lru_cache(maxsize=32)
+@functools.lru_cache(maxsize=128)
 def _interpreted(interval_count: int, joint_count: int, max_iterations: int,
-                 tolerance: float):
+                 tolerance: float, free_time: bool = False):
     """
     Return the interpreted solver of one size and options, built once.
 
@@ -275,14 +291,16 @@ def _interpreted(interval_count: int, joint_count: int, max_iterations: int,
     import casadi as ca
     built = _built(interval_count, joint_count)
     return _settled(ca.nlpsol(SOLVER, 'sqpmethod', built.oracle(), {
-        **_options(max_iterations, tolerance), 'hess_lag': built.get_function('nlp_hess_l'),
+        **_options(max_iterations, tolerance, free_time),
+        'hess_lag': built.get_function('nlp_hess_l'),
         'jac_fg': built.get_function('nlp_jac_fg')}), interval_count, joint_count)
 
 
 def prepare(interval_count: int, joint_count: int, max_iterations: int = MAX_ITERATIONS,
             tolerance: float = 1e-10, use_compiled: bool = True):
-    """Load (or, where no library loads, build) one size's solver before its first solve."""
-    _solver(interval_count, joint_count, max_iterations, tolerance, use_compiled)
+    """Load (or, where no library loads, build) one size's solvers before their first solve."""
+    for free_time in (False, True):
+        _solver(interval_count, joint_count, max_iterations, tolerance, free_time, use_compiled)
 
 
 def compile_solver(interval_count: int, joint_count: int, should_stop=None,
@@ -430,7 +448,8 @@ def solve_dense(problem: Problem, start: KnotSpline, margin: float,
     duration = start.duration
     reference = max(jerk_weight * jerk_integral(start) + time_weight * duration, 1e-300)
     scale = start.intervals if scaled else np.ones(count)
-    solver = _solver(count, problem.joint_count, max_iterations, tolerance, use_compiled)
+    solver = _solver(count, problem.joint_count, max_iterations, tolerance, time_weight != 0,
+                     use_compiled)
     shrink = 1 - margin
     rows = solver.size_out('g')[0] - 1
     total = [duration, duration] if time_weight == 0 else [0.0, np.inf]
