@@ -19,6 +19,7 @@ from pathlib import Path
 
 from jerk_planner.cli import main
 from jerk_planner.config_files import config_path
+from jerk_planner.core import request as request_module
 from jerk_planner.core.constraints import exact_peaks
 from jerk_planner.core.node_requests import roll_requests
 from jerk_planner.core.planner import minimum_time_intervals, plan, prepare_solvers
@@ -26,11 +27,12 @@ from jerk_planner.core.planner_settings import PlannerSettings
 from jerk_planner.core.poses import ros_parameters
 from jerk_planner.core.problem import Mode
 from jerk_planner.core.problem_file import load_problem, read_yaml
-from jerk_planner.core.request import MotionState
+from jerk_planner.core.request import MotionState, plan_request
 from jerk_planner.core.solvers.sqp import SolverOptions
 from jerk_planner.core.spline import solve_spline
 import numpy as np
 import pytest
+from support import assert_within_limits_on_samples
 
 RECORDED = sorted((Path(__file__).parent / 'data' / 'node_requests').glob('request_*.yaml'))
 
@@ -494,3 +496,29 @@ def test_ipopt_finds_the_faster_minimum_from_the_iterate_with_its_real_intervals
         assert np.all(np.abs(values) <= limit * (1 + 1e-9))
     monkeypatch.setattr(planner, 'FAST_BASIN_STRETCH', 1.0)
     assert plan(problem).execution_time > 0.37
+
+
+def test_a_path_whose_first_pose_is_far_from_the_moving_start_is_delayed():
+    """Merged parts and stretches were found infeasible, then the whole path took 14 s."""
+    settings = PlannerSettings.from_parameters(ros_parameters(read_yaml(
+        config_path('stewart_platform.yaml'))))
+    problem = load_problem(Path(__file__).parent / 'data' / 'far_first_waypoint.yaml')
+    boundary = problem.boundary
+    start = MotionState(problem.waypoints[0], boundary.start_velocity,
+                        boundary.start_acceleration)
+    result = plan_request(settings, problem.waypoints[1:], start=start,
+                          cycle=settings.instruction_cycle)
+    assert result.feasible and 'later: the first is further from the moving start' in (
+        result.message)
+    delay = request_module._round_up(request_module._first_gap_shortfall(
+        problem, np.arange(problem.waypoints.shape[0]) * settings.instruction_cycle),
+        settings.servo_period)
+    assert 0.1 < delay < 0.2
+    assert result.execution_time == pytest.approx(2.0 + delay, abs=1e-9)
+    assert_within_limits_on_samples(result)
+    np.testing.assert_allclose(result.samples.positions[0], start.positions, atol=1e-12)
+    # After the first part every junction keeps its via point's time, delayed.
+    spline = result.spline
+    knot = np.flatnonzero(np.all(np.isclose(spline.positions, problem.waypoints[40], rtol=0,
+                                            atol=1e-12), axis=1))
+    assert spline.times[knot] == pytest.approx([40 * settings.instruction_cycle + delay])

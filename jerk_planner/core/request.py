@@ -268,8 +268,8 @@ def _plan_or_extend(problem, settings, options, times):
     infeasible, so its minimum time is solved first: an infeasible request then costs that
     solve and one fixed-time solve, not a failed solve at its own T as well (a 20 ms
     instruction cycle with ``extend_time``). Otherwise the minimum time is solved only
-    after a failed solve; a path planned in parts is first stretched in time
-    (:data:`PART_STRETCHES`).
+    after a failed solve; a path planned in parts from a moving start is first delayed
+    (:data:`START_DELAYS`), then stretched in time (:data:`PART_STRETCHES`).
     """
     free = replace(problem, anchoring=None)
     fastest = None
@@ -285,6 +285,9 @@ def _plan_or_extend(problem, settings, options, times):
     earlier = 0 if fastest is None else fastest.iterations
     if result.status is not PlanStatus.INFEASIBLE:
         return replace(result, iterations=earlier + result.iterations)
+    result = _delayed_in_parts(problem, settings, options, times, result)
+    if result.feasible:
+        return result
     result = _stretched_in_parts(problem, settings, options, times, result)
     if result.feasible:
         return result
@@ -296,6 +299,67 @@ def _plan_or_extend(problem, settings, options, times):
                                f'to: {fastest.message}')
     extended = _extended(free, settings, options, fastest)
     return replace(extended, iterations=result.iterations + extended.iterations)
+
+
+#: Delays of every via point but the start tried, in turn, for a path planned in parts from
+#: a moving start that is infeasible at its own timing, as multiples of the time its first
+#: gap lacks (:func:`_first_gap_shortfall`). A replan's path can start where the running
+#: plan is not: 100-pose rolls taking over 0.1 s into a 4-pose plan, their first waypoint
+#: 5-7 mm away and due 20 ms after the takeover. IPOPT then found the first part
+#: infeasible merged up to :data:`.parts.MAX_PART_GAPS` gaps (0.8 s), and every stretch of
+#: the nominal times too; the whole path's minimum time and its plan at T, which keeps the
+#: via points' times to 1.5 s only, took 6-15 s, one with no plan at all. Delayed by the
+#: shortfall the path was planned in parts in 0.4-0.9 s, 0.11-0.15 s later than asked,
+#: its timing kept.
+START_DELAYS = (1.0, 2.0, 4.0)
+
+
+def _first_gap_shortfall(problem, times) -> float:
+    """
+    Return how much longer (s) the first gap needs than its nominal time, a cycle at least.
+
+    The need is each joint's shortest rest-to-rest time over the gap's distance d at its
+    limits alone (d / V, 2 sqrt(d / A), (32 d / J)^(1/3)), the start's motion aside.
+    """
+    distance = np.abs(problem.waypoints[1] - problem.waypoints[0])
+    limits = problem.limits
+    need = np.max(np.maximum.reduce([distance / limits.velocity,
+                                     2 * np.sqrt(distance / limits.acceleration),
+                                     np.cbrt(32 * distance / limits.jerk)]))
+    gap = times[1] - times[0]
+    return max(need - gap, gap)
+
+
+def _delayed_in_parts(problem, settings, options, times, failed):
+    """
+    Return the first feasible plan in parts with its via points delayed (:data:`START_DELAYS`).
+
+    Only a path planned in parts from a moving start is delayed: its message says by how
+    much. Otherwise ``failed`` itself; the iterations of every delay tried are added.
+    """
+    if not _in_parts(problem, settings) or problem.boundary.starts_at_rest:
+        return failed
+    iterations = failed.iterations
+    options = replace(options, diagnose_infeasible=False)
+    shortfall = _first_gap_shortfall(problem, times)
+    for factor in START_DELAYS:
+        delay = _round_up(shortfall * factor, settings.servo_period)
+        delayed = np.concatenate([times[:1], times[1:] + delay])
+        anchoring = problem.anchoring
+        if anchoring is not None:
+            anchoring = replace(anchoring, nominal_times=delayed)
+        duration = _round_up(problem.execution_time + delay, settings.servo_period)
+        result = _solve(replace(problem, execution_time=duration, anchoring=anchoring),
+                        settings, options, delayed)
+        iterations += result.iterations
+        if result.feasible:
+            return replace(result, iterations=iterations, message=(
+                f'extended T from {problem.execution_time:g} s to {duration:g} s (every via '
+                f'point {delay * 1e3:.0f} ms later: the first is further from the moving start '
+                f'than its nominal time allows): {result.message}'))
+        if options.should_stop:
+            break
+    return replace(failed, iterations=iterations)
 
 
 #: Factors a path planned in parts is stretched by, in turn, its nominal times with it,
