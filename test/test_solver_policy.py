@@ -218,6 +218,9 @@ def test_a_first_part_that_stays_infeasible_stops_merging_and_the_path_is_stretc
         return result
     monkeypatch.setattr(parts, 'plan', planned)
     monkeypatch.setattr(request, '_fastest', lambda *args: pytest.fail('whole minimum time'))
+    # Delayed, the first part's gaps would be longer as well (its own test is in
+    # test_node_requests).
+    monkeypatch.setattr(request, 'START_DELAYS', ())
     result = plan_request(settings, roll_poses(settings.platform, 0.3, -2.0, 100),
                           start=start, cycle=cycle)
     assert result.feasible
