@@ -402,6 +402,22 @@ def test_the_first_lead_covers_the_longest_of_the_last_solves_of_a_size():
     assert _first_lead(settings, recent) == settings.replan_lead_time
 
 
+def test_a_plan_takes_over_where_the_transport_margin_is_left():
+    from jerk_planner.core.planner_settings import PlannerSettings
+    from jerk_planner.core.problem import ProblemError
+    from jerk_planner.ros.planner_node import _in_time
+    settings = PlannerSettings.from_parameters({})
+    assert settings.transport_margin == 0.01 and settings.replan_lead_time == 0.1
+    now = 10**12
+    # 20 ms left of a 100 ms lead: in time (with half the lead as the margin, planned again).
+    assert _in_time(settings, now + 20_000_000, now)
+    assert not _in_time(settings, now + 5_000_000, now)
+    assert not _in_time(settings, now - 1, now)
+    with pytest.raises(ProblemError, match=r'^transport_margin: 0.1 s is not below '
+                                           r'replan_lead_time 0.1 s'):
+        PlannerSettings.from_parameters({'transport_margin': 0.1})
+
+
 def test_a_request_as_slow_as_the_last_of_its_size_is_solved_once(tmp_path):
     """
     A solve longer than half the lead is redone with a longer lead, unless foreseen.

@@ -49,6 +49,7 @@ DEFAULTS = {
     'part_size': 0,
     'max_waypoints': 2000,
     'replan_lead_time': 0.1,
+    'transport_margin': 0.01,
     'instruction_cycle': 0.0,
     'timing': 'free',
     'retiming_tolerance': 0.0,
@@ -77,6 +78,7 @@ RANGES = {
     'part_size': (0, 1000),
     'max_waypoints': (2, 100_000),
     'replan_lead_time': (1e-3, 10.0),
+    'transport_margin': (0.0, 10.0),
     'instruction_cycle': (0.0, 10.0),
     'retiming_tolerance': (0.0, 10.0),
     'retiming_weight': (0.0, 1e9),
@@ -108,6 +110,9 @@ DESCRIPTIONS = {
     'part_size': 'plan paths with more gaps than this in parts of this many (0: whole)',
     'max_waypoints': 'largest accepted number of waypoints in one request',
     'replan_lead_time': 'how far ahead of now a new plan takes over, s',
+    'transport_margin': 'a plan taking over a running one must be ready this long before its '
+                        'takeover, or it is planned again with a longer lead, s (time to '
+                        'publish it and for the servo to receive it)',
     'instruction_cycle': 'nominal time between poses of a PoseArray, s (0: share '
                          'execution_time out by travel, paper Eq. 20)',
     'timing': 'free: optimise the knot times under T; anchored: keep every via point within '
@@ -167,6 +172,7 @@ class PlannerSettings:
     stream: StreamSettings | None = None
     solver_time_budget: float = 0.0
     max_execution_time: float = 60.0
+    transport_margin: float = 0.01
 
     @classmethod
     def from_parameters(cls, parameters: dict) -> 'PlannerSettings':
@@ -205,6 +211,10 @@ class PlannerSettings:
         if numbers['execution_time'] > numbers['max_execution_time']:
             raise ProblemError(f'execution_time: {numbers["execution_time"]:g} s is beyond '
                                f'max_execution_time {numbers["max_execution_time"]:g} s')
+        if numbers['transport_margin'] >= numbers['replan_lead_time']:
+            raise ProblemError(f'transport_margin: {numbers["transport_margin"]:g} s is not '
+                               f'below replan_lead_time {numbers["replan_lead_time"]:g} s: '
+                               f'every replan would be planned again')
         platform = None
         if any(key.startswith('platform.') for key in parameters):
             platform = platform_from_parameters(
@@ -231,4 +241,4 @@ class PlannerSettings:
                    numbers['instruction_cycle'], platform, values['timing'],
                    numbers['retiming_tolerance'], numbers['retiming_weight'],
                    numbers['retiming_free_ends'], stream, numbers['solver_time_budget'],
-                   numbers['max_execution_time'])
+                   numbers['max_execution_time'], numbers['transport_margin'])

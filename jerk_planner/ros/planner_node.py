@@ -133,8 +133,13 @@ RECENT_SOLVES = 4
 
 
 def _lead_after(settings, solve_time):
-    """Return the lead (s) that leaves half of ``replan_lead_time`` after a solve this long."""
+    """Return the lead (s) that leaves ``replan_lead_time`` and more after a solve this long."""
     return settings.replan_lead_time + 2 * solve_time
+
+
+def _in_time(settings, stamp_ns, now_ns) -> bool:
+    """Whether a plan ready at ``now_ns`` may take over at ``stamp_ns`` (transport_margin)."""
+    return stamp_ns - now_ns >= settings.transport_margin * NANOSECONDS
 
 
 def _first_lead(settings, recent_solves):
@@ -608,9 +613,12 @@ class PlannerNode(Node):
         Plan so that the result is published before its takeover instant.
 
         A plan that takes over from a running one in the past would make the servo join it
-        part-way, breaking continuity; so unless half the lead time is still left for
-        transport when planning ends, the request is planned again with a lead of twice
-        the measured solve time. A first plan just starts later. The first attempt of a
+        part-way, breaking continuity; so unless ``transport_margin`` is still left when
+        planning ends (its messages built), the request is planned again with a lead of
+        ``replan_lead_time`` and twice the measured solve time (:func:`_in_time`; with
+        half the lead time as the margin, plans with 11-37 ms left had been solved again,
+        a 100-pose request 164, 397 and 355 ms). A first plan just starts later. The first
+        attempt of a
         request takes that longer lead already where the longest of the last
         :data:`RECENT_SOLVES` requests of as many waypoints needed it: a 100-pose request
         solved in 0.5 s was otherwise solved twice, and published after 1-2 s. Over DDS,
@@ -645,7 +653,7 @@ class PlannerNode(Node):
                 return result, stamp, None
             messages = self._messages(result, stamp, settings)
             now = self.get_clock().now().nanoseconds
-            if stamp - now >= settings.replan_lead_time * NANOSECONDS / 2:
+            if _in_time(settings, stamp, now):
                 return result, stamp, messages
             if start is None:
                 stamp = now + int(settings.replan_lead_time * NANOSECONDS)
