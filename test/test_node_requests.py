@@ -522,3 +522,29 @@ def test_a_path_whose_first_pose_is_far_from_the_moving_start_is_delayed():
     knot = np.flatnonzero(np.all(np.isclose(spline.positions, problem.waypoints[40], rtol=0,
                                             atol=1e-12), axis=1))
     assert spline.times[knot] == pytest.approx([40 * settings.instruction_cycle + delay])
+
+
+def test_a_first_part_has_room_for_a_first_pose_far_from_the_moving_start(monkeypatch):
+    """Merged one part at a time, IPOPT found the first part infeasible at 12 and 8 gaps."""
+    from jerk_planner.core import parts
+    settings = PlannerSettings.from_parameters(ros_parameters(read_yaml(
+        config_path('stewart_platform.yaml'))))
+    problem = load_problem(Path(__file__).parent / 'data' / 'first_pose_away.yaml')
+    boundary = problem.boundary
+    start = MotionState(problem.waypoints[0], boundary.start_velocity,
+                        boundary.start_acceleration)
+    first_parts, plan_part = [], parts.plan
+
+    def planned(part, **kwargs):
+        result = plan_part(part, **kwargs)
+        if np.array_equal(part.waypoints[0], start.positions):
+            first_parts.append((part.waypoints.shape[0] - 1, result.feasible))
+        return result
+    monkeypatch.setattr(parts, 'plan', planned)
+    result = plan_request(settings, problem.waypoints[1:], start=start,
+                          cycle=settings.instruction_cycle)
+    assert result.feasible and result.execution_time == pytest.approx(2.0, abs=1e-9)
+    # Room for 0.45 s, more than a part may span: the first part is the largest, solved once.
+    room = parts.FIRST_GAP_ROOM * parts.shortest_first_gap_time(problem)
+    assert room > parts.MAX_PART_GAPS * settings.instruction_cycle
+    assert first_parts == [(parts.MAX_PART_GAPS, True)]

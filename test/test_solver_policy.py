@@ -164,6 +164,7 @@ def test_from_a_moving_start_the_first_part_spans_three_parts(monkeypatch, span)
     if span is not None:
         monkeypatch.setattr(parts, 'MOVING_START_PARTS', span)
         monkeypatch.setattr(parts, 'MOVING_START_TIME', 0.0)
+        monkeypatch.setattr(parts, 'FIRST_GAP_ROOM', 0.0)
     settings, result, solved = _moving_start_parts_request(monkeypatch)
     assert result.feasible and result.converged
     first_points, first = solved[0]

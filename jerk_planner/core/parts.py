@@ -29,7 +29,9 @@ over a running plan) the first part spans at least two parts' gaps
 part's gaps mostly cannot take the start's motion in its nominal time, and IPOPT took
 100-200 iterations to find it infeasible; the longer span gives the start's motion room
 (a lower jerk integral) and IPOPT fewer iterations. Where IPOPT finds that longer first
-part infeasible, the first part of two parts' gaps is tried before merging goes on.
+part infeasible, the first part of two parts' gaps is tried before merging goes on. From
+any start the first part also has room for its first gap (:data:`FIRST_GAP_ROOM`): a
+replan's path can start millimetres from the takeover state.
 
 The junction velocity and acceleration are the paper's Eq. 11-12 boundary conditions. As
 printed those are inconsistent (the middle line of Eq. 11 assigns v_n^1 for every part,
@@ -127,6 +129,45 @@ MOVING_START_TIME = 0.2
 MAX_PART_GAPS = 20
 
 
+#: The first part also spans at least this many times its first gap's shortest time
+#: (:func:`shortest_first_gap_time`) of nominal time, within :data:`MAX_PART_GAPS`: a
+#: replan's path can start millimetres from the takeover state, due one instruction cycle
+#: later, and the first part was then merged one part at a time, IPOPT finding each
+#: infeasible at 70-150 ms. On 60 100-pose roll requests taking over 0.3-1.5 s into the
+#: previous plan (20 ms cycle, in process): 10.7 s in all rather than 11.9, p99 288 rather
+#: than 476 ms, the sum of the jerk integrals 1064 rather than 13091 m^2/s^5 (with 1.5 x,
+#: 20687; 2 x, 1792; 3 x, 1003), p50 171 rather than 141 ms (longer first parts to
+#: solve); taking over 12-30 ms in, one of 60 requests changed (the jerk integrals' sum 352
+#: rather than 408); of 16 taking over 0.1 s into a 4-pose plan, 1.0-2.5 x lower jerk
+#: integrals on 9. A longer first part IPOPT finds infeasible gives way to the usual span.
+FIRST_GAP_ROOM = 2.5
+
+
+def shortest_first_gap_time(problem: Problem) -> float:
+    """
+    Return the shortest time (s) of the first gap at the limits alone, from rest to rest.
+
+    Each joint's over its distance d: d / V, 2 sqrt(d / A) and (32 d / J)^(1/3), whichever
+    is longest (bang-bang velocity, acceleration and jerk profiles); the slowest joint's.
+    The start's own motion is left aside.
+    """
+    distance = np.abs(problem.waypoints[1] - problem.waypoints[0])
+    limits = problem.limits
+    return float(np.max(np.maximum.reduce([distance / limits.velocity,
+                                           2 * np.sqrt(distance / limits.acceleration),
+                                           np.cbrt(32 * distance / limits.jerk)])))
+
+
+def _first_gap_span(problem, times, junctions) -> int:
+    """Parts' gaps of a first part with room for its first gap (:data:`FIRST_GAP_ROOM`)."""
+    reached = np.flatnonzero(times[junctions] >= FIRST_GAP_ROOM * shortest_first_gap_time(
+        problem))
+    span = int(reached[0]) if reached.size else len(junctions) - 1
+    while span > 1 and junctions[span] - junctions[0] > MAX_PART_GAPS:
+        span -= 1
+    return span
+
+
 def _moving_start_span(times, junctions) -> int:
     """
     Parts' gaps of the first part from a moving start (:data:`MOVING_START_TIME`).
@@ -199,11 +240,15 @@ def plan_in_parts(problem: Problem, part_size: int, times=None,
     parts = []
     starts = []
     first_index = 0
-    first_span = 1 if problem.boundary.starts_at_rest else _moving_start_span(times, junctions)
+    usual = 1 if problem.boundary.starts_at_rest else _moving_start_span(times, junctions)
+    first_span = max(usual, _first_gap_span(problem, times, junctions))
     while first_index < end:
         last_index = min(first_index + (first_span if first_index == 0 else 1), end)
         result = solve(first_index, last_index)
-        if not result.feasible and first_index == 0 and first_span > MOVING_START_PARTS:
+        if not result.feasible and first_index == 0 and first_span > usual:
+            last_index = usual
+            result = solve(0, last_index)
+        if not result.feasible and first_index == 0 and usual > MOVING_START_PARTS:
             # IPOPT can find the longer first part locally infeasible where the shorter one
             # is solved: merged on, one such request grew to 34 intervals and took 1.9 s.
             shorter = solve(0, MOVING_START_PARTS)

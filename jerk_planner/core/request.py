@@ -29,7 +29,7 @@ import time
 
 import numpy as np
 
-from .parts import plan_in_parts
+from .parts import plan_in_parts, shortest_first_gap_time
 from .planner import evaluate, Plan, plan, PlanStatus, proportional_intervals, scaled_feasible_time
 from .problem import (Anchoring, Boundary, check_travel_time, check_waypoints, Mode, Problem,
                       ProblemError)
@@ -318,16 +318,10 @@ def _first_gap_shortfall(problem, times) -> float:
     """
     Return how much longer (s) the first gap needs than its nominal time, a cycle at least.
 
-    The need is each joint's shortest rest-to-rest time over the gap's distance d at its
-    limits alone (d / V, 2 sqrt(d / A), (32 d / J)^(1/3)), the start's motion aside.
+    The need is the gap's shortest rest-to-rest time (:func:`.parts.shortest_first_gap_time`).
     """
-    distance = np.abs(problem.waypoints[1] - problem.waypoints[0])
-    limits = problem.limits
-    need = np.max(np.maximum.reduce([distance / limits.velocity,
-                                     2 * np.sqrt(distance / limits.acceleration),
-                                     np.cbrt(32 * distance / limits.jerk)]))
     gap = times[1] - times[0]
-    return max(need - gap, gap)
+    return max(shortest_first_gap_time(problem) - gap, gap)
 
 
 def _delayed_in_parts(problem, settings, options, times, failed):
