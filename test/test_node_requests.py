@@ -524,6 +524,20 @@ def test_a_path_whose_first_pose_is_far_from_the_moving_start_is_delayed():
     assert spline.times[knot] == pytest.approx([40 * settings.instruction_cycle + delay])
 
 
+def test_a_path_timed_by_its_shares_is_delayed_as_well():
+    """Without nominal times (instruction_cycle 0) the delay starts from paper Eq. 20's."""
+    settings = dataclasses.replace(PlannerSettings.from_parameters(ros_parameters(read_yaml(
+        config_path('stewart_platform.yaml')))), instruction_cycle=0.0)
+    problem = dataclasses.replace(load_problem(
+        Path(__file__).parent / 'data' / 'far_first_waypoint.yaml'), execution_time=2.0)
+    failed = request_module.evaluate(problem, np.full(problem.interval_count,
+                                                      2.0 / problem.interval_count))
+    result = request_module._delayed_in_parts(problem, settings, SolverOptions(), None, failed)
+    assert result.feasible and result.execution_time > 2.0
+    assert 'later: the first is further from the moving start' in result.message
+    assert_within_limits_on_samples(result)
+
+
 def test_a_first_part_has_room_for_a_first_pose_far_from_the_moving_start(monkeypatch):
     """Merged one part at a time, IPOPT found the first part infeasible at 12 and 8 gaps."""
     from jerk_planner.core import parts

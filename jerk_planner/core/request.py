@@ -29,7 +29,7 @@ import time
 
 import numpy as np
 
-from .parts import plan_in_parts, shortest_first_gap_time
+from .parts import nominal_times, plan_in_parts, shortest_first_gap_time
 from .planner import evaluate, Plan, plan, PlanStatus, proportional_intervals, scaled_feasible_time
 from .problem import (Anchoring, Boundary, check_travel_time, check_waypoints, Mode, Problem,
                       ProblemError)
@@ -328,32 +328,20 @@ def _delayed_in_parts(problem, settings, options, times, failed):
     """
     Return the first feasible plan in parts with its via points delayed (:data:`START_DELAYS`).
 
-    Only a path planned in parts from a moving start is delayed: its message says by how
-    much. Otherwise ``failed`` itself; the iterations of every delay tried are added.
+    Only a path planned in parts from a moving start is delayed (``times`` None: its paper
+    Eq. 20 shares); otherwise ``failed`` itself, as :func:`_retimed_in_parts` returns it.
     """
     if not _in_parts(problem, settings) or problem.boundary.starts_at_rest:
         return failed
-    iterations = failed.iterations
-    options = replace(options, diagnose_infeasible=False)
+    if times is None:
+        times = nominal_times(problem, problem.execution_time)
     shortfall = _first_gap_shortfall(problem, times)
-    for factor in START_DELAYS:
-        delay = _round_up(shortfall * factor, settings.servo_period)
-        delayed = np.concatenate([times[:1], times[1:] + delay])
-        anchoring = problem.anchoring
-        if anchoring is not None:
-            anchoring = replace(anchoring, nominal_times=delayed)
-        duration = _round_up(problem.execution_time + delay, settings.servo_period)
-        result = _solve(replace(problem, execution_time=duration, anchoring=anchoring),
-                        settings, options, delayed)
-        iterations += result.iterations
-        if result.feasible:
-            return replace(result, iterations=iterations, message=(
-                f'extended T from {problem.execution_time:g} s to {duration:g} s (every via '
-                f'point {delay * 1e3:.0f} ms later: the first is further from the moving start '
-                f'than its nominal time allows): {result.message}'))
-        if options.should_stop:
-            break
-    return replace(failed, iterations=iterations)
+    delays = (_round_up(shortfall * factor, settings.servo_period) for factor in START_DELAYS)
+    return _retimed_in_parts(problem, settings, options, failed, (
+        (_round_up(problem.execution_time + delay, settings.servo_period),
+         np.concatenate([times[:1], times[1:] + delay]),
+         f'every via point {delay * 1e3:.0f} ms later: the first is further from the moving '
+         f'start than its nominal time allows') for delay in delays))
 
 
 #: Factors a path planned in parts is stretched by, in turn, its nominal times with it,
@@ -368,27 +356,39 @@ def _stretched_in_parts(problem, settings, options, times, failed):
     """
     Return the first feasible plan in parts at T stretched by :data:`PART_STRETCHES`.
 
-    Its message says it was extended, and by how much. Otherwise ``failed`` itself, the
-    plan at the request's own T (also for a path planned whole); the iterations of every
-    stretch tried are added to either.
+    Otherwise ``failed`` itself, the plan at the request's own T (also for a path planned
+    whole), as :func:`_retimed_in_parts` returns it.
     """
     if not _in_parts(problem, settings):
         return failed
+    durations = (_round_up(problem.execution_time * factor, settings.servo_period)
+                 for factor in PART_STRETCHES)
+    return _retimed_in_parts(problem, settings, options, failed, (
+        (duration, None if times is None else times * (duration / problem.execution_time),
+         f'the nominal times stretched by {duration / problem.execution_time:.3g}, planned '
+         f'in parts') for duration in durations))
+
+
+def _retimed_in_parts(problem, settings, options, failed, retimings):
+    """
+    Return the first feasible plan in parts at each (T, nominal times, why) of ``retimings``.
+
+    Its message says that T was extended, and why. Otherwise ``failed`` itself; the
+    iterations of every retiming tried are added to either.
+    """
     iterations = failed.iterations
     options = replace(options, diagnose_infeasible=False)
-    for factor in PART_STRETCHES:
-        duration = _round_up(problem.execution_time * factor, settings.servo_period)
-        scale = duration / problem.execution_time
+    for duration, times, why in retimings:
         anchoring = problem.anchoring
         if anchoring is not None:
-            anchoring = replace(anchoring, nominal_times=anchoring.nominal_times * scale)
+            anchoring = replace(anchoring, nominal_times=times)
         result = _solve(replace(problem, execution_time=duration, anchoring=anchoring),
-                        settings, options, None if times is None else times * scale)
+                        settings, options, times)
         iterations += result.iterations
         if result.feasible:
             return replace(result, iterations=iterations, message=(
-                f'extended T from {problem.execution_time:g} s to {duration:g} s (the nominal '
-                f'times stretched by {scale:.3g}, planned in parts): {result.message}'))
+                f'extended T from {problem.execution_time:g} s to {duration:g} s ({why}): '
+                f'{result.message}'))
         if options.should_stop:
             break
     return replace(failed, iterations=iterations)
