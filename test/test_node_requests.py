@@ -498,14 +498,19 @@ def test_ipopt_finds_the_faster_minimum_from_the_iterate_with_its_real_intervals
     assert plan(problem).execution_time > 0.37
 
 
-def test_a_path_whose_first_pose_is_far_from_the_moving_start_is_delayed():
-    """Merged parts and stretches were found infeasible, then the whole path took 14 s."""
+def _request_from_a_moving_start(name):
+    """Return the node's settings, a request's problem file and its start (its first point)."""
     settings = PlannerSettings.from_parameters(ros_parameters(read_yaml(
         config_path('stewart_platform.yaml'))))
-    problem = load_problem(Path(__file__).parent / 'data' / 'far_first_waypoint.yaml')
+    problem = load_problem(Path(__file__).parent / 'data' / name)
     boundary = problem.boundary
-    start = MotionState(problem.waypoints[0], boundary.start_velocity,
-                        boundary.start_acceleration)
+    return settings, problem, MotionState(problem.waypoints[0], boundary.start_velocity,
+                                          boundary.start_acceleration)
+
+
+def test_a_path_whose_first_pose_is_far_from_the_moving_start_is_delayed():
+    """Merged parts and stretches were found infeasible, then the whole path took 14 s."""
+    settings, problem, start = _request_from_a_moving_start('far_first_waypoint.yaml')
     result = plan_request(settings, problem.waypoints[1:], start=start,
                           cycle=settings.instruction_cycle)
     assert result.feasible and 'later: the first is further from the moving start' in (
@@ -541,12 +546,7 @@ def test_a_path_timed_by_its_shares_is_delayed_as_well():
 def test_a_first_part_has_room_for_a_first_pose_far_from_the_moving_start(monkeypatch):
     """Merged one part at a time, IPOPT found the first part infeasible at 12 and 8 gaps."""
     from jerk_planner.core import parts
-    settings = PlannerSettings.from_parameters(ros_parameters(read_yaml(
-        config_path('stewart_platform.yaml'))))
-    problem = load_problem(Path(__file__).parent / 'data' / 'first_pose_away.yaml')
-    boundary = problem.boundary
-    start = MotionState(problem.waypoints[0], boundary.start_velocity,
-                        boundary.start_acceleration)
+    settings, problem, start = _request_from_a_moving_start('first_pose_away.yaml')
     first_parts, plan_part = [], parts.plan
 
     def planned(part, **kwargs):
