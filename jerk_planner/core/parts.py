@@ -160,24 +160,27 @@ def shortest_first_gap_time(problem: Problem) -> float:
 
 def _first_gap_span(problem, times, junctions) -> int:
     """Parts' gaps of a first part with room for its first gap (:data:`FIRST_GAP_ROOM`)."""
-    reached = np.flatnonzero(times[junctions] >= FIRST_GAP_ROOM * shortest_first_gap_time(
-        problem))
-    span = int(reached[0]) if reached.size else len(junctions) - 1
+    span = _span_reaching(times, junctions, FIRST_GAP_ROOM * shortest_first_gap_time(problem))
     while span > 1 and junctions[span] - junctions[0] > MAX_PART_GAPS:
         span -= 1
     return span
 
 
 def _moving_start_span(times, junctions) -> int:
+    """Parts' gaps of the first part from a moving start (:data:`MOVING_START_TIME`)."""
+    return min(max(_span_reaching(times, junctions, MOVING_START_TIME), MOVING_START_PARTS),
+               len(junctions) - 1)
+
+
+def _span_reaching(times, junctions, duration) -> int:
     """
-    Parts' gaps of the first part from a moving start (:data:`MOVING_START_TIME`).
+    Parts' gaps of the first part whose nominal time reaches ``duration`` (s), all at most.
 
     ``times`` are the via points' nominal times (s), ``junctions`` the via-point index of
     every part's start and of the path's end.
     """
-    reached = np.flatnonzero(times[junctions] >= MOVING_START_TIME)
-    span = int(reached[0]) if reached.size else len(junctions) - 1
-    return min(max(span, MOVING_START_PARTS), len(junctions) - 1)
+    reached = np.flatnonzero(times[junctions] >= duration)
+    return int(reached[0]) if reached.size else len(junctions) - 1
 
 
 def plan_in_parts(problem: Problem, part_size: int, times=None,
