@@ -434,8 +434,10 @@ def test_at_its_minimum_t_a_request_keeps_the_minimum_time_intervals_if_the_poli
                         problem.boundary.start_acceleration)
     unconverged = dense_sqp.solve_dense
 
-    def failing(*args, **kwargs):
-        return dataclasses.replace(unconverged(*args, **kwargs), converged=False)
+    def failing(problem, start, *args, **kwargs):
+        # Unconverged where it started: no lower jerk integral either.
+        return dataclasses.replace(unconverged(problem, start, *args, **kwargs),
+                                   converged=False, intervals=start.intervals)
     fixed_time_solves = []
     solve_full_space = full_space.solve_full_space
 
@@ -452,6 +454,31 @@ def test_at_its_minimum_t_a_request_keeps_the_minimum_time_intervals_if_the_poli
     assert result.feasible and 'at the minimum-time intervals' in result.message, result.message
     # Those of the minimum time's servo-grid step only, none for the polish.
     assert sum(fixed_time_solves) == minimum_time_phase
+
+
+def test_at_its_minimum_t_an_unconverged_polish_that_lowers_the_jerk_is_kept(monkeypatch):
+    """extend_time: the polish's last iterate (request 8: 1.5 % lower), not the optimum."""
+    from jerk_planner.core import request
+    settings = PlannerSettings.from_parameters(ros_parameters(read_yaml(
+        config_path('stewart_platform.yaml'))))
+    problem = load_problem(RECORDED[8])
+    start = MotionState(problem.waypoints[0], problem.boundary.start_velocity,
+                        problem.boundary.start_acceleration)
+    polishes = []
+
+    def polished(problem, options, fastest):
+        polishes.append(fastest)
+        return polish(problem, options, fastest)
+    polish = request._polished
+    monkeypatch.setattr(request, '_polished', polished)
+    result = plan_request(settings, problem.waypoints[1:], start=start,
+                          cycle=settings.instruction_cycle)
+    assert len(polishes) == 1
+    fastest = polishes[0]
+    assert result.feasible and result.execution_time == fastest.execution_time
+    assert result.objective < (1 - request.POLISH_GAIN) * fastest.objective
+    assert not result.converged and 'not the optimum' in result.message, result.message
+    assert_within_limits_on_samples(result)
 
 
 def test_a_requests_solve_time_covers_its_minimum_time_and_its_fixed_time_solve(monkeypatch):

@@ -406,9 +406,9 @@ def _extended(problem, settings, options, fastest):
     That T is rounded up to the servo period (and raised by 1 % steps while the limits do
     not hold there); the minimum-time intervals start the fixed-time solve. At the minimum
     T itself (on the servo grid, where those intervals meet every limit) only the first
-    solver of the policy polishes them, within :data:`POLISH_ITERATIONS`: where it fails,
-    IPOPT would take some 30 ms to lower the jerk integral by about 1 % (median of the
-    recorded node requests), so the minimum-time intervals are the plan.
+    solver of the policy polishes them (:func:`_polished`): where it fails, IPOPT would
+    take some 30 ms to lower the jerk integral by about 1 % (median of the recorded node
+    requests).
     """
     duration = problem.execution_time
     minimum = fastest.execution_time
@@ -432,22 +432,36 @@ def _extended(problem, settings, options, fastest):
                    min_feasible_time=minimum, iterations=iterations)
 
 
-#: Iteration cap of the jerk optimum at the minimum T (:func:`_polished`). On 200 4-pose
-#: requests taking over 30 ms into the previous plan, the dense SQP lowered the jerk
-#: integral of 99 (by 1.6 % at the median, 5 % at most) in 7 iterations at the median and
-#: 38 at most, and ran to its cap of 40 on most of the other 101. With 15: 88 lowered, the
-#: request's iterations 10385 rather than 12570, p50 10.2 rather than 11.1 ms; taking over
-#: at 60 ms, 7972 rather than 10197, p50 8.2 rather than 9.3 ms, the median jerk integral
-#: 0.2 % higher (with 10, no faster).
-POLISH_ITERATIONS = 15
+#: Iteration cap of the jerk optimum at the minimum T (:func:`_polished`).
+POLISH_ITERATIONS = 8
+#: The least relative decrease of the jerk integral for which an unconverged polish is the
+#: plan: a smaller one is not worth a plan that is not the optimum of anything.
+POLISH_GAIN = 1e-3
 
 
 def _polished(problem, options, fastest):
-    """Return the jerk optimum from the minimum-time intervals at their own T, or them."""
+    """
+    Return the minimum-time intervals at their own T, their jerk integral lowered.
+
+    The first solver of the policy runs from them within :data:`POLISH_ITERATIONS`. Its
+    answer is the plan where it meets every limit and converged, or lowered the jerk
+    integral by :data:`POLISH_GAIN` at least (the plan then says that it is not the
+    optimum); otherwise the minimum-time intervals are. At the minimum T there is little
+    room, and the SQP mostly ends at its cap still lowering the jerk integral. Against a
+    cap of 15 with only converged answers kept, on 800 4-pose requests of the latency
+    rows' kind (three chains of 200 1-3 deg rolls each taking over 12-30 ms into the
+    previous plan, one 0.1-0.25 s into it): the requests' solver iterations 8-15 %
+    fewer (26,778 rather than 29,789), the same T on all, the jerk integral lower on 75
+    (by up to 6.8 %) and higher on 30 (by up to 2.0 %, where 9-15 iterations had
+    converged), 0.04-0.11 % lower in geometric mean per chain; 108 of the 800 plans are
+    not converged. With unconverged answers kept at a cap of 15, no integral higher and
+    0.11-0.22 % lower in geometric mean, but the same iterations.
+    """
     retry = plan(problem, initial_intervals=fastest.spline.intervals,
                  options=replace(options, fall_back=False, diagnose_infeasible=False,
                                  max_iterations=POLISH_ITERATIONS))
-    if retry.feasible and retry.converged:
+    lowered = retry.objective < (1 - POLISH_GAIN) * fastest.objective
+    if retry.feasible and (retry.converged or lowered):
         return retry
     kept = evaluate(problem, fastest.spline.intervals)
     v, a, j = kept.peak_ratios
