@@ -481,6 +481,23 @@ def test_at_its_minimum_t_an_unconverged_polish_that_lowers_the_jerk_is_kept(mon
     assert_within_limits_on_samples(result)
 
 
+def test_a_plan_at_a_fixed_t_ends_at_it_exactly():
+    """Request 4's polish, unconverged, had summed to 2.8e-9 s beyond its T on the grid."""
+    settings = PlannerSettings.from_parameters(ros_parameters(read_yaml(
+        config_path('stewart_platform.yaml'))))
+    problem = load_problem(RECORDED[4])
+    start = MotionState(problem.waypoints[0], problem.boundary.start_velocity,
+                        problem.boundary.start_acceleration)
+    result = plan_request(settings, problem.waypoints[1:], start=start,
+                          cycle=settings.instruction_cycle)
+    assert result.feasible, result.message
+    period = settings.servo_period
+    grid = round(result.execution_time / period) * period
+    assert abs(result.spline.intervals.sum() - grid) <= 1e-15
+    jerks = np.abs(np.diff(result.samples.accelerations, axis=0)) / period
+    assert np.all(jerks <= settings.limits.jerk * (1 + 1e-9))
+
+
 def test_a_requests_solve_time_covers_its_minimum_time_and_its_fixed_time_solve(monkeypatch):
     """extend_time at the 20 ms cycle: the minimum time first, then the fixed T."""
     from jerk_planner.core import request

@@ -1409,8 +1409,10 @@ def _plan(problem: Problem, initial_intervals, options: SolverOptions) -> Plan:
         result = _solve_fixed_time(model, duration, h0, options)
         h = result.x * duration
         usable = _usable(problem, h) and abs(h.sum() - duration) <= 1e-6 * duration
-        if not usable:
-            h = h0
+        # Exactly T: a solver's sum may be off by its tolerance, and the last servo period
+        # of the samples would be as much longer than the others (a jerk at its limit,
+        # differenced over the published samples, had come out 4e-8 beyond it).
+        h = h * (duration / h.sum()) if usable else h0
         provenance = _provenance(result, usable)
         spline = model.spline(h)
         if _exactly_feasible(spline, problem):
