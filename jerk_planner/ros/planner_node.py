@@ -743,12 +743,15 @@ class PlannerNode(Node):
             self._send_diagnostics(diagnostic_status('jerk_planner: plan', DiagnosticStatus.OK,
                                                      message, {'status': 'catching_up'}))
             return True, message
-        self._publish_diagnostics(result)
         if not result.feasible:
+            self._publish_diagnostics(result)
             self.get_logger().warning(f'not published: {result.message}')
             return False, result.message
+        # The servo's trajectory first: its diagnostics cost 0.4 ms (4-pose requests over
+        # DDS), which had delayed every plan.
         self.trajectory_publisher.publish(messages[0])
         self.knot_publisher.publish(messages[1])
+        self._publish_diagnostics(result)
         self._running = _Running(result, stamp)
         if self._state_reader is not None:
             self._state_reader.close()
