@@ -332,6 +332,22 @@ def test_a_start_of_negligible_jerk_is_the_plan_and_within_that_of_the_optimum(
     assert solved.converged and solved.solver != 'negligible_jerk' and solved.iterations > 0
 
 
+def test_a_start_of_negligible_jerk_unsampled_is_the_plans_own_without_its_samples():
+    """For a part of a long path: plan()'s spline, objective and message, its exact peaks."""
+    bent, start = _line_problem(5e-8)
+    planned = plan(bent, initial_intervals=start)
+    unsampled = planner.unsampled_start_plan(bent, start)
+    assert unsampled.feasible and unsampled.samples is None
+    np.testing.assert_array_equal(unsampled.intervals, planned.intervals)
+    assert (unsampled.objective, unsampled.message, unsampled.solver, unsampled.converged,
+            unsampled.iterations) == (planned.objective, planned.message, planned.solver,
+                                      planned.converged, planned.iterations)
+    np.testing.assert_array_equal(unsampled.peaks.ratios,
+                                  exact_peaks(planned.spline, bent.limits).ratios)
+    assert np.all(unsampled.peaks.ratios >= planned.peaks.ratios)
+    assert planner.unsampled_start_plan(_line_problem(2e-7)[0], start) is None
+
+
 def test_an_interval_ipopt_returns_just_below_min_interval_is_usable():
     """
     IPOPT relaxes its bounds by 1e-8: the jerk optimum on the servo grid is still the plan.

@@ -48,7 +48,8 @@ part's optimum to a negligible jerk integral (:data:`.planner.NEGLIGIBLE_JERK`),
 solve runs: on 10 of the planner node's 100-pose roll requests, 213 of 250 parts at the
 20 ms cycle (where the proportional shape of paper Eq. 20 starts 1e5-1e6 x above the
 optimum) and 204 of 254 at T = 4 s, each of which IPOPT took 10-30 ms to lower by
-round-off.
+round-off. Such a part is not sampled on its own (:func:`.planner.unsampled_start_plan`):
+the joined plan is.
 
 Parts go to IPOPT in full space, not to the dense SQP that plans other problems of their
 size: on the planner node's 100-pose requests at the 20 ms cycle (10 in process) the dense
@@ -65,7 +66,8 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 
 from .constraints import exact_peaks
-from .planner import nominal_intervals, Plan, plan, PlanStatus, proportional_intervals
+from .planner import (nominal_intervals, Plan, plan, PlanStatus, proportional_intervals,
+                      unsampled_start_plan)
 from .problem import Boundary, Mode, Problem, ProblemError
 from .sampling import sample, sampled_peaks, within_limits
 from .solvers.policy import for_parts
@@ -237,8 +239,11 @@ def plan_in_parts(problem: Problem, part_size: int, times=None,
                                    boundary=boundary,
                                    execution_time=float(times[last] - times[first]),
                                    anchoring=part_anchoring)
-        return plan(part, initial_intervals=nominal_intervals(times[first:last + 1]),
-                    options=part_options)
+        start = nominal_intervals(times[first:last + 1])
+        unsolved = unsampled_start_plan(part, start)
+        if unsolved is not None:
+            return unsolved
+        return plan(part, initial_intervals=start, options=part_options)
 
     parts = []
     starts = []

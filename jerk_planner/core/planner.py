@@ -53,7 +53,7 @@ from .solvers.policy import (FAST_BASIN_STRETCH, ITERATE_DRIFT, MIN_TIME_DENSE_I
                              minimum_time_first, minimum_time_iterations, SLOWER_BASIN,
                              SLOWER_BASIN_RATIO, solvers)
 from .solvers.sqp import IntervalModel, minimize_sqp, Preempted, SolverOptions, SqpResult
-from .spline import KnotSpline
+from .spline import KnotSpline, solve_spline
 
 logger = logging.getLogger(__name__)
 
@@ -116,9 +116,11 @@ class Plan:
     objective : float
         Sum over joints of the integral of squared jerk (paper Eq. 15), units^2/s^5.
     peaks : Peaks
-        Largest |v|, |a|, |j| per joint on ``samples``.
-    samples : Samples
-        The trajectory at the servo period, computed once when the plan was verified.
+        Largest |v|, |a|, |j| per joint on ``samples`` (where they are None, the exact
+        ones).
+    samples : Samples or None
+        The trajectory at the servo period, computed once when the plan was verified; None
+        for a part of a long path that needed no solve (:func:`unsampled_start_plan`).
     iterations : int
         Solver iterations of every solve the plan ran (every phase, start and fallback;
         for a path in parts, summed over the parts).
@@ -153,7 +155,7 @@ class Plan:
     spline: KnotSpline
     objective: float
     peaks: Peaks
-    samples: Samples
+    samples: Samples | None
     iterations: int
     solve_time_s: float
     message: str
@@ -357,9 +359,13 @@ def _exactly_feasible(spline: KnotSpline, problem: Problem) -> bool:
 
 def _negligible_jerk(spline: KnotSpline, problem: Problem) -> bool:
     """Whether an unanchored start is the plan (:data:`NEGLIGIBLE_JERK`)."""
-    scale = NEGLIGIBLE_JERK * np.sum(problem.limits.jerk**2) * spline.duration
-    return (not _is_anchored(problem) and jerk_integral(spline) <= scale
+    return (not _is_anchored(problem) and _is_negligible(jerk_integral(spline), spline, problem)
             and _exactly_feasible(spline, problem))
+
+
+def _is_negligible(jerk: float, spline: KnotSpline, problem: Problem) -> bool:
+    """Whether a jerk integral ``jerk`` of ``spline`` is negligible (:data:`NEGLIGIBLE_JERK`)."""
+    return jerk <= NEGLIGIBLE_JERK * np.sum(problem.limits.jerk**2) * spline.duration
 
 
 def _is_anchored(problem):
@@ -1395,16 +1401,13 @@ def _plan(problem: Problem, initial_intervals, options: SolverOptions) -> Plan:
             h0 = _start_near_minimum_time(model, proportional_intervals(problem, duration),
                                           options)
         else:
-            h0 = np.asarray(initial_intervals, dtype=float)
-            h0 = h0 * duration / h0.sum()
-        h0 = np.maximum(h0, problem.min_interval)
-        h0 *= duration / h0.sum()
+            h0 = _scaled_to(initial_intervals, duration)
+        h0 = _at_least(h0, duration, problem.min_interval)
         start = model.spline(h0)
         if _negligible_jerk(start, problem):
             return _finish(problem, start, PlanStatus.OK, model.iterations, started,
-                           f'fixed_time T={duration:g} s at the start intervals, whose jerk '
-                           f'integral {jerk_integral(start):.3g} is negligible, '
-                           f'{_describe_peaks(exact_peaks(start, problem.limits))}',
+                           _negligible_message(duration, jerk_integral(start),
+                                               exact_peaks(start, problem.limits)),
                            solver='negligible_jerk', converged=True)
         result = _solve_fixed_time(model, duration, h0, options)
         h = result.x * duration
@@ -1450,6 +1453,52 @@ def _plan(problem: Problem, initial_intervals, options: SolverOptions) -> Plan:
                    f'jerk {problem.weights.jerk:g}), '
                    f'{_describe_peaks(exact_peaks(spline, problem.limits))}',
                    **_provenance(result))
+
+
+def _scaled_to(intervals, duration) -> np.ndarray:
+    """Return ``intervals`` (s) scaled to sum to ``duration``."""
+    h0 = np.asarray(intervals, dtype=float)
+    return h0 * duration / h0.sum()
+
+
+def _at_least(intervals, duration, min_interval) -> np.ndarray:
+    """Return ``intervals`` (s) raised to ``min_interval`` and scaled back to ``duration``."""
+    h0 = np.maximum(intervals, min_interval)
+    h0 *= duration / h0.sum()
+    return h0
+
+
+def _negligible_message(duration: float, jerk: float, peaks: Peaks) -> str:
+    return (f'fixed_time T={duration:g} s at the start intervals, whose jerk integral '
+            f'{jerk:.3g} is negligible, {_describe_peaks(peaks)}')
+
+
+def unsampled_start_plan(problem: Problem, initial_intervals) -> Plan | None:
+    """
+    Return a fixed-time problem's start as its plan, unsampled, or None.
+
+    The plan :func:`plan` makes from ``initial_intervals`` (s) where their jerk integral is
+    negligible (:data:`NEGLIGIBLE_JERK`), verified on its exact peaks only (``samples``
+    None): a part of a long path (:mod:`.parts`), whose joined plan is sampled and
+    verified whole. On 60 100-pose requests at the 20 ms cycle (21 such parts each), the
+    time of a request outside IPOPT 14.6 rather than 19.4 ms, where each part had been
+    planned, sampled and verified like any other problem.
+    """
+    if _is_anchored(problem):
+        return None
+    started = time.perf_counter()
+    duration = float(problem.execution_time)
+    h0 = _at_least(_scaled_to(initial_intervals, duration), duration, problem.min_interval)
+    start = solve_spline(problem.waypoints, h0, problem.boundary)
+    jerk = jerk_integral(start)
+    if not _is_negligible(jerk, start, problem):
+        return None
+    peaks = exact_peaks(start, problem.limits)
+    if not within_limits(peaks) or not _anchoring_holds(problem, h0):
+        return None
+    return Plan(problem, PlanStatus.OK, start, jerk, peaks, None, 0,
+                time.perf_counter() - started, _negligible_message(duration, jerk, peaks),
+                solver='negligible_jerk', converged=True)
 
 
 def _no_feasible_time(model, started):
