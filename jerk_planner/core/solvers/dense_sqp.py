@@ -164,18 +164,65 @@ def _solver(interval_count: int, joint_count: int, max_iterations: int, toleranc
         if solver is None and key not in _loaded:
             path = _library(interval_count, joint_count)
             if path.exists():
-                solver = _loaded[key] = _load(path, max_iterations, tolerance, free_time)
+                solver = _load(path, max_iterations, tolerance, free_time)
                 if solver is not None:
-                    _settled(solver, interval_count, joint_count)
+                    solver = _settled(solver, interval_count, joint_count)
+                _loaded[key] = solver
                 compiled.mark_used(path)
         if solver is not None:
             return solver
     return _interpreted(*key)
 
 
-def _settled(solver, interval_count: int, joint_count: int):
+@dataclass(frozen=True)
+class BufferedSolver:
     """
-    Return ``solver`` after one trivial solve, so that its status is never unset.
+    A casadi solver called through its buffers: its inputs and ``x`` are the arrays here.
+
+    Through casadi's matrices a call converted its six inputs and its outputs, 0.33 ms of
+    a solve (120 recorded-request solves of 6-8 intervals: 190 rather than 150 ms), with
+    the same results to the last bit. The buffer's counters add up over its calls, so
+    ``hessians`` keeps the count before the last one. Not for two threads at once.
+    """
+
+    solver: object
+    buffer: object
+    evaluate: Callable[[], None]
+    inputs: dict
+    x: np.ndarray
+    hessians: list
+
+    @classmethod
+    def of(cls, solver):
+        """Return ``solver`` with buffers and arrays of its own."""
+        buffer, evaluate = solver.buffer()
+        inputs = {name: np.zeros(solver.nnz_in(name))
+                  for name in ('x0', 'p', 'lbx', 'ubx', 'lbg', 'ubg')}
+        for name, values in inputs.items():
+            buffer.set_arg(solver.index_in(name), memoryview(values))
+        x = np.zeros(solver.nnz_out('x'))
+        buffer.set_res(solver.index_out('x'), memoryview(x))
+        return cls(solver, buffer, evaluate, inputs, x, [0])
+
+    @property
+    def row_count(self) -> int:
+        """Return the number of rows g: the sum of the intervals, then the limit rows."""
+        return self.inputs['lbg'].size
+
+    def solve(self, **inputs) -> tuple[np.ndarray, dict, int]:
+        """Return the solution x, the solve's stats and its Hessian evaluations."""
+        for name, values in inputs.items():
+            self.inputs[name][:] = values
+        self.evaluate()
+        stats = self.buffer.stats()
+        hessians = stats['n_call_nlp_hess_l'] - self.hessians[0]
+        self.hessians[0] = stats['n_call_nlp_hess_l']
+        return self.x.copy(), stats, hessians
+
+
+def _settled(solver, interval_count: int, joint_count: int) -> BufferedSolver:
+    """
+    Return ``solver`` buffered, after one trivial solve, so that its status is never unset.
 
     casadi's ``sqpmethod`` (3.8) leaves a solve's status as it was where a QP failed:
     unset on a solver's first solve (its stats then cannot be read, nor its iterations),
@@ -184,13 +231,14 @@ def _settled(solver, interval_count: int, joint_count: int):
     via point and boundary 0, unit limits and intervals) is at its optimum at the start.
     """
     count, n = interval_count, joint_count
-    parameters = np.concatenate([np.zeros((count - 1 + 4) * n), np.ones(3 * n), [1.0, 0.0],
-                                 np.ones(count)])
-    rows = solver.size_out('g')[0] - 1
-    solver(x0=np.ones(count), p=parameters, lbx=np.zeros(count), ubx=np.full(count, np.inf),
-           lbg=np.concatenate([[count], np.full(rows, -1.0)]),
-           ubg=np.concatenate([[count], np.full(rows, 1.0)]))
-    return solver
+    buffered = BufferedSolver.of(solver)
+    rows = buffered.row_count - 1
+    buffered.solve(x0=np.ones(count), lbx=np.zeros(count), ubx=np.full(count, np.inf),
+                   p=np.concatenate([np.zeros((count - 1 + 4) * n), np.ones(3 * n),
+                                     [1.0, 0.0], np.ones(count)]),
+                   lbg=np.concatenate([[count], np.full(rows, -1.0)]),
+                   ubg=np.concatenate([[count], np.full(rows, 1.0)]))
+    return buffered
 
 
 def _library(interval_count: int, joint_count: int):
@@ -389,7 +437,8 @@ def limit_rows(problem: Problem, use_compiled: bool = True) -> LimitRows | None:
     solver = solver or _built_solvers.get(size)
     if solver is None:
         return None
-    function = solver.get_function('nlp_jac_fg')
+    function = (solver.solver if isinstance(solver, BufferedSolver) else solver).get_function(
+        'nlp_jac_fg')
     buffer, evaluate = function.buffer()
     intervals = np.zeros(problem.interval_count)
     parameters = _parameters(problem, 0.0, 1.0, np.ones(problem.interval_count))
@@ -451,19 +500,18 @@ def solve_dense(problem: Problem, start: KnotSpline, margin: float,
     solver = _solver(count, problem.joint_count, max_iterations, tolerance, time_weight != 0,
                      use_compiled)
     shrink = 1 - margin
-    rows = solver.size_out('g')[0] - 1
     total = [duration, duration] if time_weight == 0 else [0.0, np.inf]
     parameters = _parameters(problem, jerk_weight / reference, time_weight / reference, scale)
-    result = solver(x0=start.intervals / scale, p=parameters,
-                    lbx=problem.min_interval / scale, ubx=np.full(count, np.inf),
-                    lbg=np.concatenate([total[:1], np.full(rows, -shrink)]),
-                    ubg=np.concatenate([total[1:], np.full(rows, shrink)]))
-    intervals = np.asarray(result['x']).ravel() * scale
-    stats = solver.stats()
+    rows = solver.row_count - 1
+    x, stats, hessians = solver.solve(
+        x0=start.intervals / scale, p=parameters, lbx=problem.min_interval / scale,
+        ubx=np.inf, lbg=np.concatenate([total[:1], np.full(rows, -shrink)]),
+        ubg=np.concatenate([total[1:], np.full(rows, shrink)]))
+    intervals = x * scale
     iterations = int(stats['iter_count'])
     # A QP failed where the Hessian was evaluated for an iteration that never ended: the
     # status is then the previous solve's (:func:`_settled`).
-    if stats['n_call_nlp_hess_l'] > iterations:
+    if hessians > iterations:
         return NlpResult(intervals, False, iterations, QP_FAILED, SOLVER)
     return NlpResult(intervals, bool(stats['success']), iterations,
                      str(stats['return_status']), SOLVER)
