@@ -345,3 +345,32 @@ def test_the_servo_grid_repair_of_a_kkt_point_runs_neither_ipopt_nor_slsqp(monke
     assert planned.solver == 'dense_sqp' and planned.converged
     assert ipopt.sum() <= planned.execution_time <= ipopt.sum() + problem.servo_period
     assert_within_limits_on_samples(planned)
+
+
+def test_a_minimum_time_reaches_the_servo_grid_by_splitting_the_time_about_a_virtual_knot(
+        monkeypatch):
+    """
+    Every simple stretch onto the grid breaks a limit, and the dense SQP fails there.
+
+    The extra time shared anew by the last two intervals meets every limit; without the
+    split, IPOPT ran for the jerk optimum at the grid's T.
+    """
+    problem = load_problem(Path(__file__).parent / 'data'
+                           / 'minimum_time_grid_by_virtual_split.yaml')
+    solve_full_space = full_space.solve_full_space
+    fixed_time_runs = []
+
+    def counted(problem, start, margin, jerk_weight=1.0, time_weight=0.0, **kwargs):
+        fixed_time_runs.append(time_weight == 0)
+        return solve_full_space(problem, start, margin, jerk_weight, time_weight, **kwargs)
+    monkeypatch.setattr(full_space, 'solve_full_space', counted)
+    planned = plan(problem)
+    assert planned.feasible and not any(fixed_time_runs)
+    grid = round(planned.execution_time / problem.servo_period) * problem.servo_period
+    assert abs(planned.spline.intervals.sum() - grid) <= 1e-15
+    assert_within_limits_on_samples(planned)
+    monkeypatch.setattr(vertex, 'split_at_virtual_knot',
+                        lambda model, intervals, duration, first: intervals)
+    unsplit = plan(problem)
+    assert any(fixed_time_runs)
+    assert unsplit.execution_time == pytest.approx(planned.execution_time, abs=1e-12)

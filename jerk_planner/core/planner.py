@@ -1102,7 +1102,8 @@ def _on_servo_grid(model, intervals, options, periods=GRID_STEPS):
     are stretched instead, so that the start's motion plays out as at the minimum; where
     that breaks one too, least-norm steps that keep T move the uniformly stretched
     intervals within the limits (:func:`.vertex.within_limits_at_time`); failing that, the
-    jerk optimum at that T is solved, and then at each of the next periods, ``periods``
+    jerk optimum at that T is solved, or the extra time shared anew about a virtual knot
+    (:func:`_within_limits_at_time`), and then at each of the next periods, ``periods``
     in all. Returns ``intervals`` itself when none of these meets every limit. On the 200
     recorded node requests and 200 taking over 30 ms into the previous plan, the uniform
     stretch holds on 296 of 400 and the later one on 72 of the other 104, each solve there
@@ -1129,10 +1130,52 @@ def _on_servo_grid(model, intervals, options, periods=GRID_STEPS):
             return moved
         if options.should_stop:
             break
-        solved = _solve_fixed_time(model, duration, stretched, options).x * duration
-        if _usable(problem, solved) and _exactly_feasible(model.spline(solved), problem):
+        solved = _within_limits_at_time(model, intervals, duration, stretched, options)
+        if solved is not None:
             return solved
     return intervals
+
+
+def _within_limits_at_time(model, intervals, duration, stretched, options):
+    """
+    Return intervals (s) summing to ``duration`` that meet every limit, or None.
+
+    ``intervals`` are a minimum time, ``stretched`` the same scaled to ``duration``. The
+    jerk optimum at ``duration`` from ``stretched`` by the dense SQP, converged; failing that,
+    ``intervals`` with the extra time shared anew by the two about the end's virtual knot,
+    then the start's (:func:`.vertex.split_at_virtual_knot`), moved within the limits
+    (:func:`.vertex.within_limits_at_time`); failing that, the jerk optimum by IPOPT and
+    SLSQP, where the options fall back. On 1,600 4-pose requests of the latency rows'
+    kind (8 chains of 200 1-3 deg rolls) IPOPT had run here 12 times (17-107 iterations,
+    11-76 ms); the split meets every limit on 10 of them in 2-5 ms. IPOPT then ran 10
+    rather than 21 times on those requests (744 rather than 1103 iterations), the same T
+    on all, the jerk integral higher on 12 (by up to 3.8 %, after the polish at the
+    minimum T); on the early takeovers' minimum times IPOPT ran once rather than 3 times,
+    the same T; on the recorded requests the same solves.
+    """
+    problem = model.problem
+    if 'dense_sqp' in solvers(problem, options):
+        dense = _solve_fixed_time(model, duration, stretched, replace(options, fall_back=False))
+        solved = dense.x * duration
+        if dense.converged and _usable(problem, solved) and _exactly_feasible(
+                model.spline(solved), problem):
+            return solved
+        options = replace(options, formulation='full_space')
+    for first in (intervals.size - 2, 0):
+        if options.should_stop:
+            return None
+        moved = vertex.within_limits_at_time(
+            model, vertex.split_at_virtual_knot(model, intervals, duration, first),
+            SOLVER_MARGIN)
+        if moved is not None and abs(moved.sum() - duration) <= 1e-12 * duration and (
+                _exactly_feasible(model.spline(moved), problem)):
+            return moved
+    if not options.fall_back or options.should_stop:
+        return None
+    solved = _solve_fixed_time(model, duration, stretched, options).x * duration
+    if _usable(problem, solved) and _exactly_feasible(model.spline(solved), problem):
+        return solved
+    return None
 
 
 def minimum_time_from(problem: Problem, start, options: SolverOptions = SolverOptions()):

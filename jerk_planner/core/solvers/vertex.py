@@ -27,12 +27,14 @@ method: 7 us on a 7 x 9 system, where the interior-point ``lsq_linear`` took 2.4
 same intervals on all 400 recorded and early-takeover node requests). A KKT point still a
 little beyond a limit is stretched in time (:func:`stretched_within_limits`), or moved
 along the segment to a point that meets every limit until one is active
-(:func:`towards_within_limits`).
+(:func:`towards_within_limits`). A minimum time lengthened onto the servo grid is moved
+within the limits at its new T (:func:`within_limits_at_time`), its extra time shared anew
+about a virtual knot where no stretch holds (:func:`split_at_virtual_knot`).
 """
 from __future__ import annotations
 
 import numpy as np
-from scipy.optimize import nnls
+from scipy.optimize import minimize_scalar, nnls
 
 from .sqp import IntervalModel
 
@@ -56,6 +58,11 @@ ON_LIMIT = 2
 AT_TIME_STEPS = 10
 #: :func:`stretched_within_limits` takes a point at most this far beyond a limit (ratio).
 STRETCH_BAND = 1e-3
+#: Shares of the extra time tried for the first of two intervals about a virtual knot
+#: (:func:`split_at_virtual_knot`): their bounds, how many, and the tolerance of the best.
+SPLIT_BOUNDS = (0.02, 0.98)
+SPLIT_SCAN = 25
+SPLIT_TOLERANCE = 1e-4
 #: Stretches by the worst ratio of :func:`stretched_within_limits`, at most, and the
 #: bisections of the least one (the band down to the margin: 1e-3 to 2e-7 in 13).
 STRETCHES = 3
@@ -116,6 +123,40 @@ def within_limits_at_time(model: IntervalModel, intervals, margin: float):
             return None
         h, ratios = moved
     return h if np.abs(ratios).max() <= 1.0 else None
+
+
+def split_at_virtual_knot(model: IntervalModel, intervals, duration: float, first: int):
+    """
+    Return ``intervals`` (s) lengthened to ``duration``, the two about a virtual knot split anew.
+
+    The intervals ``first`` and ``first + 1`` meet at the virtual knot next to the start or
+    the end (paper Eq. 5); they take the extra time, shared between them so that the worst
+    limit ratio of ``model`` is least: a scan of :data:`SPLIT_SCAN` shares, then a bounded
+    minimisation about the best one. At a minimum time from a moving start no interval
+    can take the extra time of the servo grid alone; the jerk optimum at the grid's T
+    moved a few milliseconds between the last two intervals and very little elsewhere.
+    """
+    h = np.asarray(intervals, dtype=float)
+    pair = duration - h.sum() + h[first] + h[first + 1]
+    # Neither below the minimum interval, which moving onto the limits would raise (and T).
+    least = model.problem.min_interval / pair
+    bounds = (max(SPLIT_BOUNDS[0], least), min(SPLIT_BOUNDS[1], 1 - least))
+
+    def split(share):
+        moved = h.copy()
+        moved[first] = share * pair
+        moved[first + 1] = pair - moved[first]
+        return moved
+
+    def worst(share):
+        return np.abs(model.limit_ratios(split(share))).max()
+    shares = np.linspace(*bounds, SPLIT_SCAN)
+    values = [worst(share) for share in shares]
+    best = int(np.argmin(values))
+    refined = minimize_scalar(worst, bounds=(shares[max(best - 1, 0)],
+                                             shares[min(best + 1, SPLIT_SCAN - 1)]),
+                              method='bounded', options={'xatol': SPLIT_TOLERANCE})
+    return split(refined.x if refined.fun < values[best] else shares[best])
 
 
 def stretched_within_limits(model: IntervalModel, intervals, margin: float):
