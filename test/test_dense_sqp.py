@@ -374,3 +374,24 @@ def test_a_minimum_time_reaches_the_servo_grid_by_splitting_the_time_about_a_vir
     unsplit = plan(problem)
     assert any(fixed_time_runs)
     assert unsplit.execution_time == pytest.approx(planned.execution_time, abs=1e-12)
+
+
+def test_a_fixed_time_the_dense_sqp_fails_is_solved_again_with_its_variables_scaled(
+        monkeypatch):
+    """Recorded request 154 at 1.02 x its minimum T: IPOPT had run (22 iterations)."""
+    problem = load_problem(Path(__file__).parent / 'data' / 'fixed_time_scaled_retry.yaml')
+    ipopt = plan(problem, options=FULL_SPACE)
+    solve_dense, solve_full_space = dense_sqp.solve_dense, full_space.solve_full_space
+    runs = []
+
+    def counted_dense(*args, **kwargs):
+        runs.append('scaled' if kwargs.get('scaled') else 'dense')
+        return solve_dense(*args, **kwargs)
+    monkeypatch.setattr(dense_sqp, 'solve_dense', counted_dense)
+    monkeypatch.setattr(full_space, 'solve_full_space', lambda *args, **kwargs: (
+        runs.append('ipopt'), solve_full_space(*args, **kwargs))[1])
+    planned = plan(problem)
+    assert planned.solver == 'dense_sqp' and planned.converged
+    assert runs[-2:] == ['dense', 'scaled'] and 'ipopt' not in runs
+    assert planned.objective == pytest.approx(ipopt.objective, rel=1e-6)
+    assert_within_limits_on_samples(planned)

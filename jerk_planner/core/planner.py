@@ -504,7 +504,11 @@ def _solve_in_casadi(model, h0, options, jerk_weight=1.0, time_weight=0.0):
     At a fixed T with few intervals the dense SQP (:mod:`.dense_sqp`) runs first; its
     answer is taken when it converged and meets every limit exactly (in 48 of 49 random
     fixed-time problems of 3-16 intervals, 3x faster than IPOPT, with the same objective to
-    2e-15). Otherwise, and for a free T, IPOPT in full space runs. An answer IPOPT stops at
+    2e-15). Where it fails, it runs once more with its variables scaled by the start: at
+    1.02 x their minimum T, on the recorded node requests IPOPT then ran 2 rather than 3
+    times (p99 18 rather than 33 ms, in process), on the early takeovers 4 rather than 5,
+    the same 198 and 200 at the reference's objective. Otherwise, and for a free T, IPOPT
+    in full space runs. An answer IPOPT stops at
     its acceptable level may lie well above the optimum (the 201-pose roll at T = 4 s did,
     29.17 against 27.98 m^2/s^5, before its objective was scaled at the clipped start), so
     such an answer is solved once more from itself.
@@ -517,13 +521,17 @@ def _solve_in_casadi(model, h0, options, jerk_weight=1.0, time_weight=0.0):
     problem = model.problem
     if time_weight == 0 and 'dense_sqp' in solvers(problem, options) and (
             not options.should_stop):
-        dense = model.counted(dense_sqp.solve_dense(
-            problem, model.spline(h0), SOLVER_MARGIN,
-            max_iterations=min(options.max_iterations, dense_sqp.MAX_ITERATIONS),
-            use_compiled=options.compiled))
-        if (dense.converged and _exactly_feasible(model.spline(dense.intervals), problem)) or (
-                not options.fall_back):
-            return dense
+        for scaled in (False, True):
+            if scaled and options.should_stop:
+                break
+            dense = model.counted(dense_sqp.solve_dense(
+                problem, model.spline(h0), SOLVER_MARGIN,
+                max_iterations=min(options.max_iterations, dense_sqp.MAX_ITERATIONS),
+                use_compiled=options.compiled, scaled=scaled))
+            feasible = dense.converged and _exactly_feasible(model.spline(dense.intervals),
+                                                             problem)
+            if feasible or not options.fall_back:
+                return dense
         logger.info('dense SQP ended with %s; solving in full space', dense.message)
 
     def solve(intervals):

@@ -20,7 +20,8 @@ With ``SolverOptions.formulation`` ``'auto'`` (the default) and casadi installed
 ================================================  =============================================
 problem                                           solvers, in the order they are tried
 ================================================  =============================================
-fixed_time, up to :data:`DENSE_MAX_INTERVALS`      dense_sqp, full_space, reduced, start
+fixed_time, up to :data:`DENSE_MAX_INTERVALS`      dense_sqp (then scaled), full_space,
+                                                  reduced, start
 fixed_time, more intervals                        full_space, reduced, start
 fixed_time, a part of a long path (paper Eq. 11)  full_space, start (:func:`for_parts`;
                                                   a part that fails is merged)
