@@ -53,13 +53,8 @@ from ..problem import Problem
 from ..spline import KnotSpline
 
 #: Up to this many intervals the solver's functions are expanded into scalar expressions
-#: (casadi SX), whose calls cost less than the MX ones of the mapped intervals: every part
-#: of a long path (:data:`.parts.MAX_PART_GAPS` gaps at most, two virtual intervals). On
-#: 60 100-pose requests taking over 0.3-1.5 s into the previous plan (their first parts of
-#: up to 22 intervals), 151 rather than 163 ms a request in process with 16, the same
-#: iterations and plans; building a solver of 17-22 intervals takes 43-55 rather than 7 ms,
-#: once a size and process.
-EXPAND_MAX_INTERVALS = 22
+#: (casadi SX), whose calls cost less than the MX ones of the mapped intervals.
+EXPAND_MAX_INTERVALS = 16
 #: IPOPT's options beyond its defaults. ``expect_infeasible_problem`` calls the
 #: restoration phase sooner and leaves it only with a larger reduction of the constraint
 #: violation: a part of a long path that cannot take its junction states in its nominal
