@@ -427,11 +427,7 @@ def test_at_its_minimum_t_a_request_keeps_the_minimum_time_intervals_if_the_poli
     """extend_time: the dense SQP may fail to lower the jerk there; IPOPT is not run for it."""
     from jerk_planner.core.request import plan_request
     from jerk_planner.core.solvers import dense_sqp, full_space
-    settings = PlannerSettings.from_parameters(ros_parameters(read_yaml(
-        config_path('stewart_platform.yaml'))))
-    problem = load_problem(RECORDED[1])
-    start = MotionState(problem.waypoints[0], problem.boundary.start_velocity,
-                        problem.boundary.start_acceleration)
+    settings, problem, start = _request_from_a_moving_start(RECORDED[1])
     unconverged = dense_sqp.solve_dense
 
     def failing(problem, start, *args, **kwargs):
@@ -459,11 +455,7 @@ def test_at_its_minimum_t_a_request_keeps_the_minimum_time_intervals_if_the_poli
 def test_at_its_minimum_t_an_unconverged_polish_that_lowers_the_jerk_is_kept(monkeypatch):
     """extend_time: the polish's last iterate (request 8: 1.5 % lower), not the optimum."""
     from jerk_planner.core import request
-    settings = PlannerSettings.from_parameters(ros_parameters(read_yaml(
-        config_path('stewart_platform.yaml'))))
-    problem = load_problem(RECORDED[8])
-    start = MotionState(problem.waypoints[0], problem.boundary.start_velocity,
-                        problem.boundary.start_acceleration)
+    settings, problem, start = _request_from_a_moving_start(RECORDED[8])
     polishes = []
 
     def polished(problem, options, fastest):
@@ -483,11 +475,7 @@ def test_at_its_minimum_t_an_unconverged_polish_that_lowers_the_jerk_is_kept(mon
 
 def test_a_plan_at_a_fixed_t_ends_at_it_exactly():
     """Request 4's polish, unconverged, had summed to 2.8e-9 s beyond its T on the grid."""
-    settings = PlannerSettings.from_parameters(ros_parameters(read_yaml(
-        config_path('stewart_platform.yaml'))))
-    problem = load_problem(RECORDED[4])
-    start = MotionState(problem.waypoints[0], problem.boundary.start_velocity,
-                        problem.boundary.start_acceleration)
+    settings, problem, start = _request_from_a_moving_start(RECORDED[4])
     result = plan_request(settings, problem.waypoints[1:], start=start,
                           cycle=settings.instruction_cycle)
     assert result.feasible, result.message
@@ -501,11 +489,7 @@ def test_a_plan_at_a_fixed_t_ends_at_it_exactly():
 def test_a_requests_solve_time_covers_its_minimum_time_and_its_fixed_time_solve(monkeypatch):
     """extend_time at the 20 ms cycle: the minimum time first, then the fixed T."""
     from jerk_planner.core import request
-    settings = PlannerSettings.from_parameters(ros_parameters(read_yaml(
-        config_path('stewart_platform.yaml'))))
-    problem = load_problem(RECORDED[1])
-    start = MotionState(problem.waypoints[0], problem.boundary.start_velocity,
-                        problem.boundary.start_acceleration)
+    settings, problem, start = _request_from_a_moving_start(RECORDED[1])
     fastest = []
     solve = request._fastest
 
@@ -543,7 +527,11 @@ def test_ipopt_finds_the_faster_minimum_from_the_iterate_with_its_real_intervals
 
 
 def _request_from_a_moving_start(name):
-    """Return the node's settings, a request's problem file and its start (its first point)."""
+    """
+    Return the node's settings, a request's problem file and its start (its first point).
+
+    ``name``: a file under test/data, or a path.
+    """
     settings = PlannerSettings.from_parameters(ros_parameters(read_yaml(
         config_path('stewart_platform.yaml'))))
     problem = load_problem(Path(__file__).parent / 'data' / name)
