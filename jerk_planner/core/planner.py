@@ -357,15 +357,22 @@ def _exactly_feasible(spline: KnotSpline, problem: Problem) -> bool:
         problem, spline.intervals)
 
 
-def _negligible_jerk(spline: KnotSpline, problem: Problem) -> bool:
-    """Whether an unanchored start is the plan (:data:`NEGLIGIBLE_JERK`)."""
-    return (not _is_anchored(problem) and _is_negligible(jerk_integral(spline), spline, problem)
-            and _exactly_feasible(spline, problem))
+def _negligible_start(spline: KnotSpline, problem: Problem):
+    """
+    Return the jerk integral and exact peaks of an unanchored start that is the plan.
 
-
-def _is_negligible(jerk: float, spline: KnotSpline, problem: Problem) -> bool:
-    """Whether a jerk integral ``jerk`` of ``spline`` is negligible (:data:`NEGLIGIBLE_JERK`)."""
-    return jerk <= NEGLIGIBLE_JERK * np.sum(problem.limits.jerk**2) * spline.duration
+    None unless its jerk integral is negligible (:data:`NEGLIGIBLE_JERK`) and it meets
+    every limit exactly.
+    """
+    if _is_anchored(problem):
+        return None
+    jerk = jerk_integral(spline)
+    if jerk > NEGLIGIBLE_JERK * np.sum(problem.limits.jerk**2) * spline.duration:
+        return None
+    peaks = exact_peaks(spline, problem.limits)
+    if not within_limits(peaks) or not _anchoring_holds(problem, spline.intervals):
+        return None
+    return jerk, peaks
 
 
 def _is_anchored(problem):
@@ -1111,7 +1118,7 @@ def _on_servo_grid(model, intervals, options, periods=GRID_STEPS):
     that breaks one too, least-norm steps that keep T move the uniformly stretched
     intervals within the limits (:func:`.vertex.within_limits_at_time`); failing that, the
     jerk optimum at that T is solved, or the extra time shared anew about a virtual knot
-    (:func:`_within_limits_at_time`), and then at each of the next periods, ``periods``
+    (:func:`_at_grid_time`), and then at each of the next periods, ``periods``
     in all. Returns ``intervals`` itself when none of these meets every limit. On the 200
     recorded node requests and 200 taking over 30 ms into the previous plan, the uniform
     stretch holds on 296 of 400 and the later one on 72 of the other 104, each solve there
@@ -1138,13 +1145,13 @@ def _on_servo_grid(model, intervals, options, periods=GRID_STEPS):
             return moved
         if options.should_stop:
             break
-        solved = _within_limits_at_time(model, intervals, duration, stretched, options)
+        solved = _at_grid_time(model, intervals, duration, stretched, options)
         if solved is not None:
             return solved
     return intervals
 
 
-def _within_limits_at_time(model, intervals, duration, stretched, options):
+def _at_grid_time(model, intervals, duration, stretched, options):
     """
     Return intervals (s) summing to ``duration`` that meet every limit, or None.
 
@@ -1455,10 +1462,10 @@ def _plan(problem: Problem, initial_intervals, options: SolverOptions) -> Plan:
             h0 = _scaled_to(initial_intervals, duration)
         h0 = _at_least(h0, duration, problem.min_interval)
         start = model.spline(h0)
-        if _negligible_jerk(start, problem):
+        negligible = _negligible_start(start, problem)
+        if negligible is not None:
             return _finish(problem, start, PlanStatus.OK, model.iterations, started,
-                           _negligible_message(duration, jerk_integral(start),
-                                               exact_peaks(start, problem.limits)),
+                           _negligible_message(duration, *negligible),
                            solver='negligible_jerk', converged=True)
         result = _solve_fixed_time(model, duration, h0, options)
         h = result.x * duration
@@ -1541,12 +1548,10 @@ def unsampled_start_plan(problem: Problem, initial_intervals) -> Plan | None:
     duration = float(problem.execution_time)
     h0 = _at_least(_scaled_to(initial_intervals, duration), duration, problem.min_interval)
     start = solve_spline(problem.waypoints, h0, problem.boundary)
-    jerk = jerk_integral(start)
-    if not _is_negligible(jerk, start, problem):
+    negligible = _negligible_start(start, problem)
+    if negligible is None:
         return None
-    peaks = exact_peaks(start, problem.limits)
-    if not within_limits(peaks) or not _anchoring_holds(problem, h0):
-        return None
+    jerk, peaks = negligible
     return Plan(problem, PlanStatus.OK, start, jerk, peaks, None, 0,
                 time.perf_counter() - started, _negligible_message(duration, jerk, peaks),
                 solver='negligible_jerk', converged=True)

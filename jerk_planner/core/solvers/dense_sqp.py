@@ -432,13 +432,12 @@ def limit_rows(problem: Problem, use_compiled: bool = True) -> LimitRows | None:
     are verified on the latter.
     """
     size = (problem.interval_count, problem.joint_count)
-    solver = next((solver for key, solver in _loaded.items()
-                   if key[:2] == size and solver is not None), None) if use_compiled else None
-    solver = solver or _built_solvers.get(size)
+    loaded = next((buffered for key, buffered in _loaded.items()
+                   if key[:2] == size and buffered is not None), None) if use_compiled else None
+    solver = loaded.solver if loaded is not None else _built_solvers.get(size)
     if solver is None:
         return None
-    function = (solver.solver if isinstance(solver, BufferedSolver) else solver).get_function(
-        'nlp_jac_fg')
+    function = solver.get_function('nlp_jac_fg')
     buffer, evaluate = function.buffer()
     intervals = np.zeros(problem.interval_count)
     parameters = _parameters(problem, 0.0, 1.0, np.ones(problem.interval_count))
